@@ -1,0 +1,1 @@
+//! Reading and writing .npy and .npz files.

@@ -1,0 +1,1 @@
+//! The networks M, pi and D: layers, losses, Adam, checkpoints.

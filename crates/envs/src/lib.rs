@@ -1,0 +1,1 @@
+//! Gymnasium-v5-exact MuJoCo environments.

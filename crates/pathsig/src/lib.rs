@@ -1,0 +1,1 @@
+//! Truncated path signatures of piecewise-linear paths.
