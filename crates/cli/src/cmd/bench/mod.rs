@@ -1,12 +1,27 @@
 //! `cilo bench ...`: timing commands.
 
+pub mod envs;
+pub mod nn;
+pub mod sig;
+
 use clap::Subcommand;
 
 /// Which benchmark to run.
 #[derive(Subcommand)]
-pub enum BenchCommand {}
+pub enum BenchCommand {
+    /// Path-signature workloads W1-W5.
+    Sig(sig::Args),
+    /// Environment steps per second, single and vectorised.
+    Envs(envs::Args),
+    /// Training and inference of the networks M, pi and D.
+    Nn(nn::Args),
+}
 
 /// Runs one benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
-    match cmd {}
+    match cmd {
+        BenchCommand::Sig(a) => sig::run(a),
+        BenchCommand::Envs(a) => envs::run(a),
+        BenchCommand::Nn(a) => nn::run(a),
+    }
 }
