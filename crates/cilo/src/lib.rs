@@ -1,4 +1,9 @@
 //! CILO: datasets, expert policies, networks and the training loop.
 
+pub mod config;
+pub mod data;
 pub mod io;
+pub mod lqr;
 pub mod nn;
+pub mod policy;
+pub mod run;

@@ -14,6 +14,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// List the environments with their observation and action sizes and bounds.
+    Envs(cmd::envs::Args),
+    /// Replay an action sequence from a given state and record what the environment returns.
+    Replay(cmd::replay::Args),
     /// Truncated path signature (or log-signature) of paths stored in a .npy file.
     Signature(cmd::signature::Args),
     /// Benchmarks that report timings (and ratios against the Python peers where a script gives them).
@@ -24,14 +28,32 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Envs(args) => cmd::envs::run(args),
+        Command::Replay(args) => cmd::replay::run(args),
         Command::Signature(args) => cmd::signature::run(args),
         Command::Bench(b) => cmd::bench::run(b),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text the previous message
+/// already ends with (library errors often print their source themselves).
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !out.ends_with(&text) {
+            if !out.is_empty() {
+                out.push_str(": ");
+            }
+            out.push_str(&text);
+        }
+    }
+    out
 }

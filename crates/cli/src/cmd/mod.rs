@@ -1,6 +1,8 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod envs;
+pub mod replay;
 pub mod signature;
 
 use anyhow::Context;

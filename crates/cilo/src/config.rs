@@ -1,0 +1,492 @@
+//! Run configuration: typed settings of a CILO run, resolved from a preset (data, in `presets/`),
+//! an optional TOML file and `key=value` overrides, in that order.
+//!
+//! A preset file has a `[defaults]` table and one `[tasks."ENV-ID"]` table per task; the task's table
+//! is merged over the defaults key by key. The resolved [`Config`] is what a run directory records.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+use toml::{Table, Value};
+
+/// The presets shipped with cilo, as `(name, TOML text)`.
+pub const PRESETS: &[(&str, &str)] = &[
+    ("paper", include_str!("../presets/paper.toml")),
+    ("scripts", include_str!("../presets/scripts.toml")),
+];
+
+/// Errors while resolving a configuration.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The preset name is not one of [`PRESETS`].
+    #[error("unknown preset '{name}'; the presets are: {known}")]
+    UnknownPreset {
+        /// The name asked for.
+        name: String,
+        /// The names that exist, comma-separated.
+        known: String,
+    },
+    /// The preset has no table for this task.
+    #[error("preset '{preset}' has no settings for task '{task}'; it covers: {known}")]
+    UnknownTask {
+        /// The preset.
+        preset: String,
+        /// The task asked for.
+        task: String,
+        /// The tasks the preset covers, comma-separated.
+        known: String,
+    },
+    /// A TOML document could not be parsed or does not describe a valid configuration.
+    #[error("{source_name}: {message}")]
+    Invalid {
+        /// Where the text came from (a file, a preset, an override).
+        source_name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+}
+
+/// Which learner a run trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// CILO as in the paper.
+    Cilo,
+    /// Behavioural cloning on the expert's actions.
+    Bc,
+    /// BCO(alpha): inverse model and cloning, every agent transition appended, no discriminator.
+    Bco,
+    /// CILO whose discriminator accepts every agent episode.
+    CiloNoD,
+    /// CILO without exploration: the policy's targets are M's labels themselves.
+    CiloGreedy,
+}
+
+/// Regression loss of M and pi.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Loss {
+    /// Mean absolute error (the original code).
+    L1,
+    /// Mean squared error.
+    Mse,
+}
+
+/// Form of the discriminator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DiscriminatorArch {
+    /// The seed's Table 1: 512 wide, Tanh, dropout.
+    Table1,
+    /// The original code's: 32 wide, LeakyReLU.
+    Narrow,
+}
+
+/// How agent episodes are admitted into `I_s` (SPEC.md, step 6, and its open question).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AdmissionRule {
+    /// Episodes D classifies as expert (the paper).
+    Fooled,
+    /// The `fraction` of episodes with the highest expert probability under D.
+    TopFraction,
+    /// Every episode until iteration `until`, then `fooled`.
+    AllThenFooled,
+}
+
+/// The random pool `I_pre`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomPoolConfig {
+    /// Transitions collected with uniform random actions.
+    pub steps: usize,
+    /// The first `train` transitions train M; the rest validate it.
+    pub train: usize,
+}
+
+/// Settings of a regression network (M or pi).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetConfig {
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Regression loss.
+    pub loss: Loss,
+    /// Hidden width.
+    pub hidden: usize,
+}
+
+/// Settings of the policy's training pass.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Regression loss.
+    pub loss: Loss,
+    /// Hidden width.
+    pub hidden: usize,
+    /// How many times each labelled expert pair is repeated in one pass (the original: 10).
+    pub repeat: usize,
+    /// Fraction of the last iterations whose targets are greedy (M's labels, no noise).
+    pub greedy_fraction: f64,
+    /// Elementwise gradient clamp to `[-grad_clamp, grad_clamp]`; 0 disables it.
+    pub grad_clamp: f64,
+    /// Factor on the loss before the backward pass (the original: 100).
+    pub loss_scale: f64,
+}
+
+/// Settings of the discriminator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiscriminatorConfig {
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Signature depth k.
+    pub depth: usize,
+    /// Network form.
+    pub arch: DiscriminatorArch,
+    /// Dropout probability in training mode.
+    pub dropout: f64,
+    /// Length of the windows the expert's trajectories are cut into for their signatures; 0 means
+    /// whole trajectories.
+    pub expert_window: usize,
+}
+
+/// How `I_s` grows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdmissionConfig {
+    /// The rule.
+    pub rule: AdmissionRule,
+    /// Share of an admitted episode's transitions that go to M's training split (the rest validate).
+    pub train_fraction: f64,
+    /// For `top-fraction`: the share of episodes admitted each iteration.
+    #[serde(default = "default_top_fraction")]
+    pub fraction: f64,
+    /// For `all-then-fooled`: the iteration from which only fooling episodes are admitted.
+    #[serde(default)]
+    pub until: usize,
+}
+
+fn default_top_fraction() -> f64 {
+    0.2
+}
+
+/// A fully resolved configuration of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// The preset it was resolved from.
+    pub preset: String,
+    /// The task's name in the preset (e.g. `Hopper-v5`).
+    pub task: String,
+    /// The environment spec handed to `envs::make` (id with options).
+    pub env: String,
+    /// The learner.
+    pub method: Method,
+    /// Seed of every random number in the run.
+    pub seed: u64,
+    /// CILO iterations.
+    pub iterations: usize,
+    /// Agent episodes rolled out per iteration (step 4).
+    pub rollout_episodes: usize,
+    /// Episodes of `cilo eval`.
+    pub eval_episodes: usize,
+    /// Z-score the networks' inputs with statistics fixed before training.
+    pub normalise_states: bool,
+    /// The random pool.
+    pub random_pool: RandomPoolConfig,
+    /// The inverse dynamics model.
+    pub m: NetConfig,
+    /// The policy.
+    pub pi: PolicyConfig,
+    /// The discriminator.
+    pub d: DiscriminatorConfig,
+    /// Growth of `I_s`.
+    pub admission: AdmissionConfig,
+}
+
+impl Config {
+    /// Resolves `preset` for `task`, then merges the TOML file `file` (if any) and the `key=value`
+    /// overrides (dotted keys, TOML values: `m.lr=5e-4`, `admission.rule="top-fraction"`).
+    pub fn resolve(
+        preset: &str,
+        task: &str,
+        file: Option<&Path>,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        let text = PRESETS
+            .iter()
+            .find(|(name, _)| *name == preset)
+            .map(|(_, text)| *text)
+            .ok_or_else(|| ConfigError::UnknownPreset {
+                name: preset.to_string(),
+                known: PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+            })?;
+        let source = format!("preset '{preset}'");
+        let doc = parse_table(text, &source)?;
+        let mut table = sub_table(&doc, "defaults", &source)?;
+        let tasks = sub_table(&doc, "tasks", &source)?;
+        let task_table = match tasks.get(task) {
+            Some(Value::Table(t)) => t.clone(),
+            _ => {
+                return Err(ConfigError::UnknownTask {
+                    preset: preset.to_string(),
+                    task: task.to_string(),
+                    known: tasks.keys().cloned().collect::<Vec<_>>().join(", "),
+                })
+            }
+        };
+        merge(&mut table, task_table);
+        table
+            .entry("env")
+            .or_insert_with(|| Value::String(task.to_string()));
+        table.insert("preset".into(), Value::String(preset.to_string()));
+        table.insert("task".into(), Value::String(task.to_string()));
+        table
+            .entry("method")
+            .or_insert_with(|| Value::String("cilo".into()));
+        table.entry("seed").or_insert(Value::Integer(0));
+        if let Some(path) = file {
+            let name = path.display().to_string();
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: name.clone(),
+                source,
+            })?;
+            merge(&mut table, parse_table(&text, &name)?);
+        }
+        for item in overrides {
+            apply_override(&mut table, item)?;
+        }
+        let config: Config =
+            Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| ConfigError::Invalid {
+                    source_name: format!("configuration for {task} (preset '{preset}')"),
+                    message: e.message().to_string(),
+                })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads a resolved configuration, as a run directory's `config.toml` holds it.
+    pub fn from_toml(text: &str, source_name: &str) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Invalid {
+            source_name: source_name.to_string(),
+            message: e.message().to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The configuration as TOML text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serialises")
+    }
+
+    /// Checks the ranges that the types do not.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let fail = |message: String| {
+            Err(ConfigError::Invalid {
+                source_name: format!("configuration for {}", self.task),
+                message,
+            })
+        };
+        for (name, v) in [("m.lr", self.m.lr), ("pi.lr", self.pi.lr), ("d.lr", self.d.lr)] {
+            if !(v.is_finite() && v > 0.0) {
+                return fail(format!("{name} must be a positive number, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("m.batch", self.m.batch),
+            ("pi.batch", self.pi.batch),
+            ("d.batch", self.d.batch),
+            ("d.depth", self.d.depth),
+            ("m.hidden", self.m.hidden),
+            ("pi.hidden", self.pi.hidden),
+            ("pi.repeat", self.pi.repeat),
+            ("rollout_episodes", self.rollout_episodes),
+            ("eval_episodes", self.eval_episodes),
+            ("random_pool.steps", self.random_pool.steps),
+        ] {
+            if v == 0 {
+                return fail(format!("{name} must be at least 1"));
+            }
+        }
+        if self.random_pool.train == 0 || self.random_pool.train >= self.random_pool.steps {
+            return fail(format!(
+                "random_pool.train must be between 1 and random_pool.steps - 1 ({}), got {}",
+                self.random_pool.steps - 1,
+                self.random_pool.train
+            ));
+        }
+        for (name, v, lo, hi) in [
+            ("pi.greedy_fraction", self.pi.greedy_fraction, 0.0, 1.0),
+            ("d.dropout", self.d.dropout, 0.0, 0.999),
+            ("admission.train_fraction", self.admission.train_fraction, 0.0, 1.0),
+            ("admission.fraction", self.admission.fraction, 0.0, 1.0),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                return fail(format!("{name} must be in [{lo}, {hi}], got {v}"));
+            }
+        }
+        if !(self.pi.grad_clamp >= 0.0 && self.pi.loss_scale > 0.0) {
+            return fail("pi.grad_clamp must be >= 0 and pi.loss_scale > 0".into());
+        }
+        Ok(())
+    }
+}
+
+fn parse_table(text: &str, source_name: &str) -> Result<Table, ConfigError> {
+    text.parse::<Table>().map_err(|e| ConfigError::Invalid {
+        source_name: source_name.to_string(),
+        message: e.message().to_string(),
+    })
+}
+
+fn sub_table(doc: &Table, key: &str, source_name: &str) -> Result<Table, ConfigError> {
+    match doc.get(key) {
+        Some(Value::Table(t)) => Ok(t.clone()),
+        _ => Err(ConfigError::Invalid {
+            source_name: source_name.to_string(),
+            message: format!("expected a [{key}] table"),
+        }),
+    }
+}
+
+/// Merges `over` into `base`: tables recursively, every other value replaced.
+fn merge(base: &mut Table, over: Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(Value::Table(b)), Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
+    }
+}
+
+fn apply_override(table: &mut Table, item: &str) -> Result<(), ConfigError> {
+    let invalid = |message: String| ConfigError::Invalid {
+        source_name: format!("override '{item}'"),
+        message,
+    };
+    let (key, raw) = item
+        .split_once('=')
+        .ok_or_else(|| invalid("expected KEY=VALUE, e.g. m.lr=5e-4".into()))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    // A TOML value if it parses as one, otherwise the text as a string (so `method=bc` works).
+    let value = format!("v = {raw}")
+        .parse::<Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(raw.to_string()));
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(invalid(format!("'{key}' is not a dotted key")));
+    }
+    let mut cursor = table;
+    for part in &parts[..parts.len() - 1] {
+        let entry = cursor
+            .entry(part.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        cursor = match entry {
+            Value::Table(t) => t,
+            _ => return Err(invalid(format!("'{part}' is not a table"))),
+        };
+    }
+    cursor.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_resolves_for_every_task() {
+        for (preset, text) in PRESETS {
+            let doc: Table = text.parse().unwrap();
+            let tasks = doc["tasks"].as_table().unwrap();
+            assert!(tasks.len() >= 6, "{preset} covers {} tasks", tasks.len());
+            for task in tasks.keys() {
+                let c = Config::resolve(preset, task, None, &[]).unwrap();
+                assert_eq!(&c.task, task);
+                let again = Config::from_toml(&c.to_toml(), "round trip").unwrap();
+                assert_eq!(c, again);
+            }
+        }
+    }
+
+    #[test]
+    fn paper_preset_is_table_2() {
+        let c = |t: &str| Config::resolve("paper", t, None, &[]).unwrap();
+        let rows = [
+            ("Ant-v5", 1e-3, 1e-3, 2, 1024),
+            ("InvertedPendulum-v5", 1e-3, 1e-3, 4, 1024),
+            ("Swimmer-v5", 3e-3, 7e-4, 4, 1024),
+            ("Hopper-v5", 5e-3, 1e-3, 4, 512),
+            ("HalfCheetah-v5", 1e-3, 7e-4, 4, 2048),
+        ];
+        for (task, lr_m, lr_pi, depth, batch) in rows {
+            let cfg = c(task);
+            assert_eq!(
+                (cfg.m.lr, cfg.pi.lr, cfg.d.depth, cfg.m.batch),
+                (lr_m, lr_pi, depth, batch),
+                "{task}"
+            );
+        }
+        assert_eq!(
+            c("Ant-v5").env,
+            "Ant-v5:include_cfrc_ext_in_observation=false"
+        );
+        let s = Config::resolve("scripts", "Hopper-v5", None, &[]).unwrap();
+        assert_eq!((s.m.lr, s.d.depth, s.m.loss), (1e-3, 2, Loss::L1));
+    }
+
+    #[test]
+    fn overrides_and_errors() {
+        let c = Config::resolve(
+            "paper",
+            "Hopper-v5",
+            None,
+            &[
+                "m.lr=2e-4".into(),
+                "method=bco".into(),
+                "admission.rule=\"top-fraction\"".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.m.lr, 2e-4);
+        assert_eq!(c.method, Method::Bco);
+        assert_eq!(c.admission.rule, AdmissionRule::TopFraction);
+
+        let e = Config::resolve("nope", "Hopper-v5", None, &[]).unwrap_err();
+        assert!(e.to_string().contains("paper, scripts"), "{e}");
+        let e = Config::resolve("paper", "Pong-v5", None, &[]).unwrap_err();
+        assert!(e.to_string().contains("Hopper-v5"), "{e}");
+        let e = Config::resolve("paper", "Hopper-v5", None, &["m.lrr=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("lrr"), "{e}");
+        let e = Config::resolve("paper", "Hopper-v5", None, &["m.lr=-1".into()]).unwrap_err();
+        assert!(e.to_string().contains("m.lr"), "{e}");
+        let e = Config::resolve("paper", "Hopper-v5", None, &["nokey".into()]).unwrap_err();
+        assert!(e.to_string().contains("KEY=VALUE"), "{e}");
+    }
+}

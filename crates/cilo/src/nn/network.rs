@@ -1,0 +1,309 @@
+//! A network: an ordered list of operations over named parameters, with reusable buffers.
+
+use super::activations::Activation;
+use super::attention::{attention_backward, attention_forward, AttentionParams};
+use super::config::{Arch, NetConfig};
+use super::error::{NnError, Result};
+use super::float::Float;
+use super::layers::{dropout_forward, linear_backward, linear_forward, Param};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// One operation of the stack.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Op {
+    Linear {
+        w: usize,
+        b: usize,
+        inp: usize,
+        out: usize,
+        act: Activation,
+    },
+    Attention {
+        ix: AttentionParams,
+        dim: usize,
+    },
+    Dropout {
+        p: f64,
+    },
+}
+
+impl Op {
+    fn out_width(&self, inp: usize) -> usize {
+        match *self {
+            Op::Linear { out, .. } => out,
+            _ => inp,
+        }
+    }
+}
+
+/// A feed-forward network (M, pi or D) with its forward and backward passes.
+///
+/// Buffers for activations and gradients are kept between calls and only grow, so repeated
+/// steps at one batch size allocate nothing.
+#[derive(Clone, Debug)]
+pub struct Network<T> {
+    config: NetConfig,
+    params: Vec<Param<T>>,
+    ops: Vec<Op>,
+    /// `acts[0]` is the input, `acts[i + 1]` the output of `ops[i]`.
+    acts: Vec<Vec<T>>,
+    /// Attention: the value projection; dropout: the mask.
+    aux: Vec<Vec<T>>,
+    grad_a: Vec<T>,
+    grad_b: Vec<T>,
+    batch: usize,
+    trained_forward: bool,
+    rng: ChaCha8Rng,
+}
+
+impl<T: Float> Network<T> {
+    /// Builds and initialises a network (PyTorch's default init, seeded by `config.seed`).
+    pub fn new(config: NetConfig) -> Result<Self> {
+        config.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let mut params: Vec<Param<T>> = Vec::new();
+        let mut ops = Vec::new();
+        let h = config.hidden;
+        let act = config.hidden_activation();
+        let linear = |params: &mut Vec<Param<T>>,
+                          rng: &mut ChaCha8Rng,
+                          name: &str,
+                          inp: usize,
+                          out: usize,
+                          act: Activation| {
+            let bound = 1.0 / (inp as f64).sqrt();
+            params.push(Param::uniform(format!("{name}.weight"), vec![out, inp], bound, rng));
+            params.push(Param::uniform(format!("{name}.bias"), vec![out], bound, rng));
+            let n = params.len();
+            Op::Linear {
+                w: n - 2,
+                b: n - 1,
+                inp,
+                out,
+                act,
+            }
+        };
+        match config.arch {
+            Arch::AttentionMlp => {
+                let r = h / config.attention_reduction;
+                let attention = |params: &mut Vec<Param<T>>, rng: &mut ChaCha8Rng, name: &str| {
+                    let bound = 1.0 / (h as f64).sqrt();
+                    params.push(Param::constant(format!("{name}.gamma"), vec![1], T::ZERO));
+                    let gamma = params.len() - 1;
+                    for (conv, out) in [("query_conv", r), ("key_conv", r), ("value_conv", h)] {
+                        let mut w = Param::uniform(format!("{name}.{conv}.weight"), vec![out, h, 1], bound, rng);
+                        let mut b = Param::uniform(format!("{name}.{conv}.bias"), vec![out], bound, rng);
+                        if conv != "value_conv" {
+                            w.trainable = false;
+                            b.trainable = false;
+                        }
+                        params.push(w);
+                        params.push(b);
+                    }
+                    let n = params.len();
+                    Op::Attention {
+                        ix: AttentionParams {
+                            gamma,
+                            value_w: n - 2,
+                            value_b: n - 1,
+                        },
+                        dim: h,
+                    }
+                };
+                ops.push(linear(&mut params, &mut rng, "input", config.input, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc", h, h, act));
+                ops.push(attention(&mut params, &mut rng, "attention"));
+                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act));
+                ops.push(attention(&mut params, &mut rng, "attention2"));
+                ops.push(linear(&mut params, &mut rng, "fc3", h, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc4", h, h, act));
+                ops.push(linear(&mut params, &mut rng, "output", h, config.output, Activation::Identity));
+            }
+            Arch::Discriminator | Arch::NarrowDiscriminator => {
+                let p = config.dropout;
+                ops.push(linear(&mut params, &mut rng, "input", config.input, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc", h, h, act));
+                ops.push(Op::Dropout { p });
+                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act));
+                ops.push(Op::Dropout { p });
+                ops.push(linear(&mut params, &mut rng, "output", h, config.output, Activation::Identity));
+            }
+        }
+        let n_ops = ops.len();
+        // The dropout stream is separate from the init stream.
+        let drop_rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x9e37_79b9_7f4a_7c15);
+        Ok(Network {
+            config,
+            params,
+            ops,
+            acts: vec![Vec::new(); n_ops + 1],
+            aux: vec![Vec::new(); n_ops],
+            grad_a: Vec::new(),
+            grad_b: Vec::new(),
+            batch: 0,
+            trained_forward: false,
+            rng: drop_rng,
+        })
+    }
+
+    /// The architecture.
+    pub fn config(&self) -> &NetConfig {
+        &self.config
+    }
+
+    /// Input width.
+    pub fn input_width(&self) -> usize {
+        self.config.input
+    }
+
+    /// Output width.
+    pub fn output_width(&self) -> usize {
+        self.config.output
+    }
+
+    /// The parameters, in PyTorch's registration order.
+    pub fn params(&self) -> &[Param<T>] {
+        &self.params
+    }
+
+    /// Mutable parameters (for optimisers, checkpoints and tests).
+    pub fn params_mut(&mut self) -> &mut [Param<T>] {
+        &mut self.params
+    }
+
+    /// Total number of parameter elements.
+    pub fn num_params(&self) -> usize {
+        self.params.iter().map(|p| p.len()).sum()
+    }
+
+    /// Reseeds the dropout mask generator.
+    pub fn reseed_dropout(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
+    fn check_input(&self, x: &[T]) -> Result<usize> {
+        let w = self.config.input;
+        if x.is_empty() || x.len() % w != 0 {
+            return Err(NnError::Shape {
+                what: "inputs (rows x input width)",
+                expected: w * (x.len() / w).max(1),
+                got: x.len(),
+            });
+        }
+        Ok(x.len() / w)
+    }
+
+    /// Forward pass over a batch (`x` is `rows x input`, row-major). `train` turns dropout on.
+    /// Returns the outputs, `rows x output`.
+    pub fn forward(&mut self, x: &[T], train: bool) -> Result<&[T]> {
+        let batch = self.check_input(x)?;
+        self.batch = batch;
+        self.trained_forward = train;
+        let acts0 = &mut self.acts[0];
+        acts0.clear();
+        acts0.extend_from_slice(x);
+        let mut width = self.config.input;
+        for i in 0..self.ops.len() {
+            let op = self.ops[i];
+            let out_w = op.out_width(width);
+            let (before, after) = self.acts.split_at_mut(i + 1);
+            let xin = &before[i];
+            let y = &mut after[0];
+            if y.len() < batch * out_w {
+                y.resize(batch * out_w, T::ZERO);
+            }
+            match op {
+                Op::Linear { w, b, inp, out, act } => {
+                    linear_forward(xin, &self.params[w].value, &self.params[b].value, y, batch, inp, out, act)
+                }
+                Op::Attention { ix, dim } => {
+                    attention_forward(xin, y, &mut self.aux[i], &self.params, ix, batch, dim)
+                }
+                Op::Dropout { p } => {
+                    let n = batch * width;
+                    if train && p > 0.0 {
+                        dropout_forward(&xin[..n], &mut y[..n], &mut self.aux[i], p, &mut self.rng);
+                    } else {
+                        y[..n].copy_from_slice(&xin[..n]);
+                    }
+                }
+            }
+            width = out_w;
+        }
+        let n = batch * self.config.output;
+        Ok(&self.acts[self.ops.len()][..n])
+    }
+
+    /// The outputs of the last forward pass.
+    pub fn outputs(&self) -> &[T] {
+        let n = self.batch * self.config.output;
+        let last = &self.acts[self.ops.len()];
+        &last[..n.min(last.len())]
+    }
+
+    /// Backward pass after [`Network::forward`]: `dout` is the gradient of the loss w.r.t. the
+    /// outputs (`rows x output`). Fills every parameter's gradient (overwriting).
+    pub fn backward(&mut self, dout: &[T]) -> Result<()> {
+        let batch = self.batch;
+        let n_out = batch * self.config.output;
+        if batch == 0 || dout.len() != n_out {
+            return Err(NnError::Shape {
+                what: "output gradient",
+                expected: n_out,
+                got: dout.len(),
+            });
+        }
+        let max_w = self.config.input.max(self.config.hidden).max(self.config.output);
+        if self.grad_a.len() < batch * max_w {
+            self.grad_a.resize(batch * max_w, T::ZERO);
+            self.grad_b.resize(batch * max_w, T::ZERO);
+        }
+        self.grad_a[..n_out].copy_from_slice(dout);
+        let mut cur = std::mem::take(&mut self.grad_a);
+        let mut next = std::mem::take(&mut self.grad_b);
+        // Widths of every activation.
+        let mut widths = Vec::with_capacity(self.ops.len() + 1);
+        widths.push(self.config.input);
+        for op in &self.ops {
+            let w = *widths.last().unwrap_or(&0);
+            widths.push(op.out_width(w));
+        }
+        for i in (0..self.ops.len()).rev() {
+            let need_dx = i > 0;
+            let x = &self.acts[i];
+            let y = &self.acts[i + 1];
+            match self.ops[i] {
+                Op::Linear { w, b, inp, out, act } => {
+                    let (pw, pb) = two_mut(&mut self.params, w, b);
+                    let dx = if need_dx { Some(&mut next[..batch * inp]) } else { None };
+                    linear_backward(x, y, &mut cur, pw, pb, dx, batch, inp, out, act);
+                }
+                Op::Attention { ix, dim } => {
+                    let dx = if need_dx { Some(&mut next[..batch * dim]) } else { None };
+                    attention_backward(x, &self.aux[i], &cur, dx, &mut self.params, ix, batch, dim);
+                }
+                Op::Dropout { p } => {
+                    let n = batch * widths[i];
+                    if self.trained_forward && p > 0.0 {
+                        for ((d, g), m) in next[..n].iter_mut().zip(&cur[..n]).zip(&self.aux[i]) {
+                            *d = *g * *m;
+                        }
+                    } else {
+                        next[..n].copy_from_slice(&cur[..n]);
+                    }
+                }
+            }
+            std::mem::swap(&mut cur, &mut next);
+        }
+        self.grad_a = cur;
+        self.grad_b = next;
+        Ok(())
+    }
+}
+
+fn two_mut<T>(v: &mut [T], a: usize, b: usize) -> (&mut T, &mut T) {
+    debug_assert!(a < b);
+    let (l, r) = v.split_at_mut(b);
+    (&mut l[a], &mut r[0])
+}

@@ -1,0 +1,1 @@
+//! Policies: SB3 zoo experts, linear controllers, random.

@@ -1,0 +1,237 @@
+//! `metrics.csv`: one row of figures per iteration, appended as the run goes.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The figures of one iteration (the columns of `metrics.csv`, in order).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterationMetrics {
+    /// Iteration index, from 0.
+    pub iteration: usize,
+    /// M's mean training loss over its pass.
+    pub m_train_loss: f64,
+    /// M's mean absolute validation error.
+    pub m_val_error: f64,
+    /// Mean over action dimensions of sigma (the exploration scale).
+    pub sigma: f64,
+    /// pi's mean training loss over its pass.
+    pub pi_loss: f64,
+    /// Average episodic return of the rollouts.
+    pub aer_mean: f64,
+    /// Standard deviation of the rollouts' returns.
+    pub aer_std: f64,
+    /// Mean performance P of the rollouts.
+    pub p_mean: f64,
+    /// Standard deviation of P.
+    pub p_std: f64,
+    /// D's training accuracy over its pass.
+    pub d_accuracy: f64,
+    /// Agent episodes D classified as expert.
+    pub fooled: usize,
+    /// Agent episodes admitted into `I_s` this iteration.
+    pub admitted: usize,
+    /// Transitions in `I_s` after this iteration.
+    pub is_size: usize,
+    /// Environment steps taken by the run so far (random pool included).
+    pub env_steps: u64,
+    /// Seconds spent training M.
+    pub secs_m: f64,
+    /// Seconds spent labelling the expert and training pi.
+    pub secs_pi: f64,
+    /// Seconds spent rolling out.
+    pub secs_rollout: f64,
+    /// Seconds spent on signatures and D.
+    pub secs_d: f64,
+    /// Seconds of the whole iteration.
+    pub secs_total: f64,
+}
+
+const COLUMNS: &[&str] = &[
+    "iteration",
+    "m_train_loss",
+    "m_val_error",
+    "sigma",
+    "pi_loss",
+    "aer_mean",
+    "aer_std",
+    "p_mean",
+    "p_std",
+    "d_accuracy",
+    "fooled",
+    "admitted",
+    "is_size",
+    "env_steps",
+    "secs_m",
+    "secs_pi",
+    "secs_rollout",
+    "secs_d",
+    "secs_total",
+];
+
+impl IterationMetrics {
+    fn to_row(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            self.iteration,
+            self.m_train_loss,
+            self.m_val_error,
+            self.sigma,
+            self.pi_loss,
+            self.aer_mean,
+            self.aer_std,
+            self.p_mean,
+            self.p_std,
+            self.d_accuracy,
+            self.fooled,
+            self.admitted,
+            self.is_size,
+            self.env_steps,
+            self.secs_m,
+            self.secs_pi,
+            self.secs_rollout,
+            self.secs_d,
+            self.secs_total
+        )
+    }
+
+    fn from_row(line: &str) -> Option<IterationMetrics> {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != COLUMNS.len() {
+            return None;
+        }
+        let x = |i: usize| f[i].parse::<f64>().ok();
+        let n = |i: usize| f[i].parse::<usize>().ok();
+        Some(IterationMetrics {
+            iteration: n(0)?,
+            m_train_loss: x(1)?,
+            m_val_error: x(2)?,
+            sigma: x(3)?,
+            pi_loss: x(4)?,
+            aer_mean: x(5)?,
+            aer_std: x(6)?,
+            p_mean: x(7)?,
+            p_std: x(8)?,
+            d_accuracy: x(9)?,
+            fooled: n(10)?,
+            admitted: n(11)?,
+            is_size: n(12)?,
+            env_steps: f[13].parse().ok()?,
+            secs_m: x(14)?,
+            secs_pi: x(15)?,
+            secs_rollout: x(16)?,
+            secs_d: x(17)?,
+            secs_total: x(18)?,
+        })
+    }
+}
+
+/// The append-only `metrics.csv` of a run.
+pub struct MetricsLog {
+    path: PathBuf,
+    file: File,
+    rows: Vec<IterationMetrics>,
+}
+
+impl MetricsLog {
+    /// Creates a new log with its header.
+    pub fn create(path: &Path) -> io::Result<MetricsLog> {
+        let mut file = File::create(path)?;
+        writeln!(file, "{}", COLUMNS.join(","))?;
+        file.flush()?;
+        Ok(MetricsLog {
+            path: path.to_path_buf(),
+            file,
+            rows: Vec::new(),
+        })
+    }
+
+    /// Opens an existing log for a resumed run, keeping only the rows of iterations below
+    /// `iterations_done` (rows written after the last checkpoint are dropped, since the resumed run
+    /// computes those iterations again). The file is rewritten atomically.
+    pub fn resume(path: &Path, iterations_done: usize) -> io::Result<MetricsLog> {
+        let reader = BufReader::new(File::open(path)?);
+        let mut rows = Vec::new();
+        for (i, line) in reader.lines().enumerate() {
+            let line = line?;
+            if i == 0 {
+                if line != COLUMNS.join(",") {
+                    return Err(io::Error::new(
+                        io::ErrorKind::InvalidData,
+                        format!("{}: unexpected header '{line}'", path.display()),
+                    ));
+                }
+                continue;
+            }
+            // A row cut short by a kill is dropped like a row past the checkpoint.
+            match IterationMetrics::from_row(&line) {
+                Some(row) if row.iteration < iterations_done => rows.push(row),
+                _ => {}
+            }
+        }
+        let mut text = COLUMNS.join(",");
+        text.push('\n');
+        for row in &rows {
+            text.push_str(&row.to_row());
+            text.push('\n');
+        }
+        crate::run::atomic::write_atomic(path, text.as_bytes())?;
+        let file = OpenOptions::new().append(true).open(path)?;
+        Ok(MetricsLog {
+            path: path.to_path_buf(),
+            file,
+            rows,
+        })
+    }
+
+    /// Appends one row and flushes it.
+    pub fn push(&mut self, row: IterationMetrics) -> io::Result<()> {
+        writeln!(self.file, "{}", row.to_row())?;
+        self.file.flush()?;
+        self.rows.push(row);
+        Ok(())
+    }
+
+    /// Every row so far.
+    pub fn rows(&self) -> &[IterationMetrics] {
+        &self.rows
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resume_drops_rows_past_the_checkpoint_and_torn_rows() {
+        let dir = std::env::temp_dir().join(format!("cilo-metrics-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.csv");
+        let mut log = MetricsLog::create(&path).unwrap();
+        for i in 0..4 {
+            log.push(IterationMetrics {
+                iteration: i,
+                p_mean: i as f64 / 4.0,
+                ..Default::default()
+            })
+            .unwrap();
+        }
+        drop(log);
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        write!(f, "4,0.1,0.2").unwrap();
+        drop(f);
+        let log = MetricsLog::resume(&path, 3).unwrap();
+        assert_eq!(log.rows().len(), 3);
+        assert_eq!(log.rows()[2].p_mean, 0.5);
+        let again = MetricsLog::resume(&path, 10).unwrap();
+        assert_eq!(again.rows(), log.rows());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

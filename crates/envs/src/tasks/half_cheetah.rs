@@ -1,0 +1,74 @@
+//! `HalfCheetah-v5` (Gymnasium 1.4 `HalfCheetahEnv`, model `half_cheetah.xml`, frame skip 5).
+
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::{add_normal, add_uniform, control_cost, write_pos_vel, RewardTerms, Task};
+use crate::params::{def, ParamDef, Params, Value};
+use crate::sim::Sim;
+
+/// The keyword options and their Gymnasium defaults.
+pub(crate) const DEFS: &[ParamDef] = &[
+    def("forward_reward_weight", Value::F64(1.0)),
+    def("ctrl_cost_weight", Value::F64(0.1)),
+    def("reset_noise_scale", Value::F64(0.1)),
+    def("exclude_current_positions_from_observation", Value::Bool(true)),
+];
+
+/// The HalfCheetah task: never terminates.
+pub(crate) struct HalfCheetah {
+    forward_reward_weight: f64,
+    ctrl_cost_weight: f64,
+    reset_noise_scale: f64,
+    exclude_x: bool,
+}
+
+impl HalfCheetah {
+    /// The task with the given options.
+    pub fn new(p: &Params) -> Self {
+        Self {
+            forward_reward_weight: p.f64("forward_reward_weight"),
+            ctrl_cost_weight: p.f64("ctrl_cost_weight"),
+            reset_noise_scale: p.f64("reset_noise_scale"),
+            exclude_x: p.bool("exclude_current_positions_from_observation"),
+        }
+    }
+}
+
+impl Task for HalfCheetah {
+    fn obs_dim(&self, sim: &Sim) -> usize {
+        sim.nq + sim.nv - usize::from(self.exclude_x)
+    }
+
+    fn write_obs(&self, sim: &Sim, out: &mut [f64]) {
+        write_pos_vel(sim, usize::from(self.exclude_x), None, out);
+    }
+
+    fn reset_noise(
+        &self,
+        rng: &mut ChaCha8Rng,
+        init: (&[f64], &[f64]),
+        qpos: &mut [f64],
+        qvel: &mut [f64],
+    ) {
+        add_uniform(rng, self.reset_noise_scale, init.0, qpos);
+        add_normal(rng, self.reset_noise_scale, init.1, qvel);
+    }
+
+    fn step(
+        &self,
+        sim: &mut Sim,
+        action: &[f64],
+        frame_skip: usize,
+        dt: f64,
+    ) -> (f64, bool, RewardTerms) {
+        let x_before = sim.qpos()[0];
+        sim.step(action, frame_skip, false);
+        let x_velocity = (sim.qpos()[0] - x_before) / dt;
+        let forward = self.forward_reward_weight * x_velocity;
+        let ctrl = control_cost(self.ctrl_cost_weight, action);
+        let mut terms = RewardTerms::default();
+        terms.push("reward_forward", forward);
+        terms.push("reward_ctrl", -ctrl);
+        (forward - ctrl, false, terms)
+    }
+}

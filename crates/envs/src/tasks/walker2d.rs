@@ -1,0 +1,97 @@
+//! `Walker2d-v5` (Gymnasium 1.4 `Walker2dEnv`, model `walker2d_v5.xml`, frame skip 4).
+
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::{add_uniform, control_cost, write_pos_vel, RewardTerms, Task};
+use crate::params::{def, ParamDef, Params, Value};
+use crate::sim::Sim;
+
+/// The keyword options and their Gymnasium defaults.
+pub(crate) const DEFS: &[ParamDef] = &[
+    def("forward_reward_weight", Value::F64(1.0)),
+    def("ctrl_cost_weight", Value::F64(1e-3)),
+    def("healthy_reward", Value::F64(1.0)),
+    def("terminate_when_unhealthy", Value::Bool(true)),
+    def("healthy_z_range", Value::Range(0.8, 2.0)),
+    def("healthy_angle_range", Value::Range(-1.0, 1.0)),
+    def("reset_noise_scale", Value::F64(5e-3)),
+    def("exclude_current_positions_from_observation", Value::Bool(true)),
+];
+
+/// The Walker2d task.
+pub(crate) struct Walker2d {
+    forward_reward_weight: f64,
+    ctrl_cost_weight: f64,
+    healthy_reward: f64,
+    terminate_when_unhealthy: bool,
+    healthy_z_range: (f64, f64),
+    healthy_angle_range: (f64, f64),
+    reset_noise_scale: f64,
+    exclude_x: bool,
+}
+
+impl Walker2d {
+    /// The task with the given options.
+    pub fn new(p: &Params) -> Self {
+        Self {
+            forward_reward_weight: p.f64("forward_reward_weight"),
+            ctrl_cost_weight: p.f64("ctrl_cost_weight"),
+            healthy_reward: p.f64("healthy_reward"),
+            terminate_when_unhealthy: p.bool("terminate_when_unhealthy"),
+            healthy_z_range: p.range("healthy_z_range"),
+            healthy_angle_range: p.range("healthy_angle_range"),
+            reset_noise_scale: p.f64("reset_noise_scale"),
+            exclude_x: p.bool("exclude_current_positions_from_observation"),
+        }
+    }
+
+    /// z and angle strictly inside their ranges (NaN is unhealthy).
+    fn is_healthy(&self, sim: &Sim) -> bool {
+        let q = sim.qpos();
+        let inside = |x: f64, (lo, hi): (f64, f64)| lo < x && x < hi;
+        inside(q[1], self.healthy_z_range) && inside(q[2], self.healthy_angle_range)
+    }
+}
+
+impl Task for Walker2d {
+    fn obs_dim(&self, sim: &Sim) -> usize {
+        sim.nq + sim.nv - usize::from(self.exclude_x)
+    }
+
+    fn write_obs(&self, sim: &Sim, out: &mut [f64]) {
+        write_pos_vel(sim, usize::from(self.exclude_x), Some(10.0), out);
+    }
+
+    fn reset_noise(
+        &self,
+        rng: &mut ChaCha8Rng,
+        init: (&[f64], &[f64]),
+        qpos: &mut [f64],
+        qvel: &mut [f64],
+    ) {
+        add_uniform(rng, self.reset_noise_scale, init.0, qpos);
+        add_uniform(rng, self.reset_noise_scale, init.1, qvel);
+    }
+
+    fn step(
+        &self,
+        sim: &mut Sim,
+        action: &[f64],
+        frame_skip: usize,
+        dt: f64,
+    ) -> (f64, bool, RewardTerms) {
+        let x_before = sim.qpos()[0];
+        sim.step(action, frame_skip, false);
+        let x_velocity = (sim.qpos()[0] - x_before) / dt;
+        let healthy = self.is_healthy(sim);
+        let forward = self.forward_reward_weight * x_velocity;
+        let survive = if healthy { self.healthy_reward } else { 0.0 };
+        let ctrl = control_cost(self.ctrl_cost_weight, action);
+        let reward = (forward + survive) - ctrl;
+        let mut terms = RewardTerms::default();
+        terms.push("reward_forward", forward);
+        terms.push("reward_ctrl", -ctrl);
+        terms.push("reward_survive", survive);
+        (reward, !healthy && self.terminate_when_unhealthy, terms)
+    }
+}

@@ -1,0 +1,130 @@
+//! The floating-point types a signature can be computed in: `f32` and `f64`.
+
+use std::fmt::Debug;
+use std::iter::Sum;
+use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for f32 {}
+    impl Sealed for f64 {}
+}
+
+/// A floating-point element type: implemented for `f32` and `f64` only.
+pub trait Scalar:
+    sealed::Sealed
+    + Copy
+    + Debug
+    + Default
+    + PartialOrd
+    + Send
+    + Sync
+    + 'static
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + Sum
+{
+    /// Zero.
+    const ZERO: Self;
+    /// One.
+    const ONE: Self;
+    /// Converts from `f64` (rounding for `f32`).
+    fn from_f64(x: f64) -> Self;
+    /// Converts to `f64`.
+    fn to_f64(self) -> f64;
+    /// True unless NaN or infinite.
+    fn is_finite(self) -> bool;
+    /// `c (m x n) += a (m x k) * b (k x n)` with arbitrary element strides (row stride, column
+    /// stride) for each matrix; a thin wrapper over `matrixmultiply`'s blocked, SIMD-dispatched
+    /// GEMM. Panics if a stride/length combination would index outside a slice.
+    #[allow(clippy::too_many_arguments)]
+    fn gemm_acc(
+        m: usize,
+        k: usize,
+        n: usize,
+        a: &[Self],
+        a_strides: (usize, usize),
+        b: &[Self],
+        b_strides: (usize, usize),
+        c: &mut [Self],
+        c_strides: (usize, usize),
+    );
+}
+
+/// Index one past the last element a strided `rows x cols` matrix touches.
+fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
+    if rows == 0 || cols == 0 {
+        0
+    } else {
+        (rows - 1) * rs + (cols - 1) * cs + 1
+    }
+}
+
+macro_rules! impl_scalar {
+    ($t:ty, $gemm:ident) => {
+        impl Scalar for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            #[inline]
+            fn from_f64(x: f64) -> Self {
+                x as $t
+            }
+            #[inline]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline]
+            fn is_finite(self) -> bool {
+                <$t>::is_finite(self)
+            }
+            fn gemm_acc(
+                m: usize,
+                k: usize,
+                n: usize,
+                a: &[Self],
+                (rsa, csa): (usize, usize),
+                b: &[Self],
+                (rsb, csb): (usize, usize),
+                c: &mut [Self],
+                (rsc, csc): (usize, usize),
+            ) {
+                if m == 0 || n == 0 || k == 0 {
+                    return;
+                }
+                assert!(extent(m, k, rsa, csa) <= a.len(), "gemm: a too short");
+                assert!(extent(k, n, rsb, csb) <= b.len(), "gemm: b too short");
+                assert!(extent(m, n, rsc, csc) <= c.len(), "gemm: c too short");
+                // SAFETY: the asserts above check that every element the strided matrices
+                // address lies inside its slice; `c` is borrowed mutably, so it cannot alias
+                // `a` or `b`. Strides fit in isize because they index existing slices.
+                unsafe {
+                    matrixmultiply::$gemm(
+                        m,
+                        k,
+                        n,
+                        1.0,
+                        a.as_ptr(),
+                        rsa as isize,
+                        csa as isize,
+                        b.as_ptr(),
+                        rsb as isize,
+                        csb as isize,
+                        1.0,
+                        c.as_mut_ptr(),
+                        rsc as isize,
+                        csc as isize,
+                    );
+                }
+            }
+        }
+    };
+}
+
+impl_scalar!(f32, sgemm);
+impl_scalar!(f64, dgemm);
