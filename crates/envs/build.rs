@@ -4,8 +4,9 @@
 //! `OUT_DIR`, which is added to the link search path so that `cargo run` / `cargo test` find it
 //! even when `RUSTFLAGS` replaces the configured rpath.
 //!
-//! The library itself is fetched from the PyPI wheel `mujoco==3.17.0` by `scripts/setup --lib`
-//! (run by the pkg-config stand-in in `tools/` when mujoco-rs's build script asks for it).
+//! The library itself is fetched from the PyPI wheel `mujoco==3.17.0` by `scripts/setup --lib`,
+//! which the pkg-config stand-in in `tools/` runs when mujoco-rs's build script asks for it and
+//! this script runs when it gets here first.
 
 use std::env;
 use std::fs;
@@ -26,8 +27,25 @@ fn main() {
         Err(_) => manifest.join("../../vendor/mujoco/lib"),
     };
     let src = src_dir.join(LIB);
+    if !src.is_file() && env::var_os("MUJOCO_DYNAMIC_LINK_DIR").is_none() {
+        // Cargo may run this script before or after mujoco-rs's (which fetches the library
+        // through tools/pkg-config); the fetch is locked and idempotent, so just run it too.
+        let setup = manifest.join("../../scripts/setup");
+        let ok = std::process::Command::new("bash")
+            .arg(&setup)
+            .arg("--lib")
+            .stdout(std::process::Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        if !ok {
+            println!(
+                "cargo::warning={} --lib failed: run scripts/setup to fetch MuJoCo 3.17.0",
+                setup.display()
+            );
+        }
+    }
     if !src.is_file() {
-        // mujoco-rs's own build script has already reported how to fetch it if linking fails.
         println!(
             "cargo::warning={} not found: run scripts/setup to fetch MuJoCo 3.17.0",
             src.display()

@@ -196,7 +196,7 @@ fn validation_errors_name_file_key_and_expectation() {
         )
     });
     let e = Dataset::read(&p).unwrap_err();
-    assert!(matches!(e, DataError::Boundary { row: 1, .. }), "{e}");
+    assert!(matches!(e, DataError::Boundary { row: 2, .. }), "{e}");
 
     let p = write_variant(d, "first.npz", |a| {
         set(

@@ -24,8 +24,12 @@ fn check(mut net: Network<f64>, rows: usize, loss: Loss, train: bool, seed: u64)
     }
     let wi = net.input_width();
     let wo = net.output_width();
-    let x: Vec<f64> = (0..rows * wi).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let tv: Vec<f64> = (0..rows * wo).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let x: Vec<f64> = (0..rows * wi)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let tv: Vec<f64> = (0..rows * wo)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
     let tc: Vec<usize> = (0..rows).map(|_| rng.random_range(0..wo)).collect();
     let targets = |loss: Loss| match loss {
         Loss::CrossEntropy => Targets::Classes(&tc),
@@ -35,15 +39,20 @@ fn check(mut net: Network<f64>, rows: usize, loss: Loss, train: bool, seed: u64)
     net.reseed_dropout(99);
     let out = net.forward(&x, train).unwrap().to_vec();
     let mut dl = Vec::new();
-    loss.evaluate(&out, wo, targets(loss), 1.0, &mut dl).unwrap();
+    loss.evaluate(&out, wo, targets(loss), 1.0, &mut dl)
+        .unwrap();
     net.backward(&dl).unwrap();
     let grads: Vec<Vec<f64>> = net.params().iter().map(|p| p.grad_dense()).collect();
     let h = 1e-6;
     let mut checked = 0;
-    for pi in 0..net.params().len() {
+    for (pi, grad) in grads.iter().enumerate() {
         let n = net.params()[pi].len();
         let trainable = net.params()[pi].trainable;
-        let idx: Vec<usize> = if n <= 64 { (0..n).collect() } else { (0..48).map(|_| rng.random_range(0..n)).collect() };
+        let idx: Vec<usize> = if n <= 64 {
+            (0..n).collect()
+        } else {
+            (0..48).map(|_| rng.random_range(0..n)).collect()
+        };
         for i in idx {
             let orig = net.params()[pi].value[i];
             net.params_mut()[pi].value[i] = orig + h;
@@ -52,7 +61,7 @@ fn check(mut net: Network<f64>, rows: usize, loss: Loss, train: bool, seed: u64)
             let lm = loss_of(&mut net, &x, loss, targets(loss), train);
             net.params_mut()[pi].value[i] = orig;
             let fd = (lp - lm) / (2.0 * h);
-            let an = if trainable { grads[pi][i] } else { 0.0 };
+            let an = if trainable { grad[i] } else { 0.0 };
             let name = &net.params()[pi].name;
             assert!(
                 (fd - an).abs() <= 1e-6 + 1e-5 * fd.abs().max(an.abs()),
@@ -66,16 +75,23 @@ fn check(mut net: Network<f64>, rows: usize, loss: Loss, train: bool, seed: u64)
 
 #[test]
 fn attention_mlp_all_losses() {
-    for (k, loss) in [Loss::L1, Loss::Mse, Loss::CrossEntropy].into_iter().enumerate() {
+    for (k, loss) in [Loss::L1, Loss::Mse, Loss::CrossEntropy]
+        .into_iter()
+        .enumerate()
+    {
         let out = if loss == Loss::CrossEntropy { 3 } else { 2 };
-        let cfg = NetConfig::policy(5, out).with_hidden(16).with_seed(k as u64);
+        let cfg = NetConfig::policy(5, out)
+            .with_hidden(16)
+            .with_seed(k as u64);
         check(Network::new(cfg).unwrap(), 6, loss, true, 10 + k as u64);
     }
 }
 
 #[test]
 fn inverse_dynamics_shape() {
-    let cfg = NetConfig::inverse_dynamics(3, 2).with_hidden(16).with_seed(4);
+    let cfg = NetConfig::inverse_dynamics(3, 2)
+        .with_hidden(16)
+        .with_seed(4);
     let net: Network<f64> = Network::new(cfg).unwrap();
     assert_eq!(net.input_width(), 6);
     check(net, 5, Loss::Mse, false, 5);
@@ -112,7 +128,17 @@ fn factored_first_layer_gradient() {
 fn fast_tanh_is_accurate() {
     let mut worst = 0.0f64;
     let mut xs: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 1e-4).collect();
-    xs.extend([1e-30, -1e-30, 0.0, -0.0, 30.0, -30.0, 1e4, f32::MAX, f32::MIN]);
+    xs.extend([
+        1e-30,
+        -1e-30,
+        0.0,
+        -0.0,
+        30.0,
+        -30.0,
+        1e4,
+        f32::MAX,
+        f32::MIN,
+    ]);
     let mut ys = xs.clone();
     <f32 as cilo::nn::Float>::tanh_in_place(&mut ys);
     for (x, y) in xs.iter().zip(&ys) {
@@ -125,7 +151,9 @@ fn fast_tanh_is_accurate() {
 
 #[test]
 fn f32_forward_backward_match_f64() {
-    let cfg = NetConfig::inverse_dynamics(4, 3).with_hidden(64).with_seed(11);
+    let cfg = NetConfig::inverse_dynamics(4, 3)
+        .with_hidden(64)
+        .with_seed(11);
     let mut n64: Network<f64> = Network::new(cfg.clone()).unwrap();
     let mut n32: Network<f32> = Network::new(cfg).unwrap();
     for (a, b) in n64.params_mut().iter_mut().zip(n32.params_mut()) {
@@ -143,7 +171,9 @@ fn f32_forward_backward_match_f64() {
     for (a, b) in o64.iter().zip(&o32) {
         assert!((a - *b as f64).abs() < 1e-5, "{a} vs {b}");
     }
-    let d: Vec<f64> = (0..o64.len()).map(|i| ((i % 7) as f64 - 3.0) / 10.0).collect();
+    let d: Vec<f64> = (0..o64.len())
+        .map(|i| ((i % 7) as f64 - 3.0) / 10.0)
+        .collect();
     let d32: Vec<f32> = d.iter().map(|v| *v as f32).collect();
     n64.backward(&d).unwrap();
     n32.backward(&d32).unwrap();
@@ -162,7 +192,11 @@ fn bad_inputs_are_errors_not_panics() {
     net.forward(&[1.0; 6], false).unwrap();
     assert!(net.backward(&[1.0; 3]).is_err());
     let mut g = Vec::new();
-    assert!(Loss::CrossEntropy.evaluate(&[0.0f32; 4], 2, Targets::Classes(&[0, 5]), 1.0, &mut g).is_err());
-    assert!(Loss::L1.evaluate(&[0.0f32; 4], 2, Targets::Classes(&[0, 1]), 1.0, &mut g).is_err());
+    assert!(Loss::CrossEntropy
+        .evaluate(&[0.0f32; 4], 2, Targets::Classes(&[0, 5]), 1.0, &mut g)
+        .is_err());
+    assert!(Loss::L1
+        .evaluate(&[0.0f32; 4], 2, Targets::Classes(&[0, 1]), 1.0, &mut g)
+        .is_err());
     assert!(Network::<f32>::new(NetConfig::policy(0, 2)).is_err());
 }

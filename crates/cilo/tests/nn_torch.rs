@@ -6,19 +6,26 @@ use safetensors::{Dtype, SafeTensors};
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> Vec<u8> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("tests/fixtures/nn/{name}.safetensors"));
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("tests/fixtures/nn/{name}.safetensors"));
     let p = if p.exists() {
         p
     } else {
-        PathBuf::from("/work/main/crates/cilo").join(format!("tests/fixtures/nn/{name}.safetensors"))
+        PathBuf::from("/work/main/crates/cilo")
+            .join(format!("tests/fixtures/nn/{name}.safetensors"))
     };
     std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 fn f32s(st: &SafeTensors, name: &str) -> Vec<f32> {
-    let t = st.tensor(name).unwrap_or_else(|_| panic!("no tensor {name}"));
+    let t = st
+        .tensor(name)
+        .unwrap_or_else(|_| panic!("no tensor {name}"));
     assert_eq!(t.dtype(), Dtype::F32, "{name}");
-    t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+    t.data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
 }
 
 fn labels(st: &SafeTensors, name: &str) -> Vec<usize> {
@@ -55,14 +62,25 @@ fn run_case(name: &str) {
     );
     let cfg = match arch {
         Arch::AttentionMlp => NetConfig::policy(inp, out),
-        Arch::Discriminator => NetConfig { dropout: 0.0, ..NetConfig::discriminator(inp) },
-        Arch::NarrowDiscriminator => NetConfig { dropout: 0.0, ..NetConfig::discriminator_narrow(inp) },
+        Arch::Discriminator => NetConfig {
+            dropout: 0.0,
+            ..NetConfig::discriminator(inp)
+        },
+        Arch::NarrowDiscriminator => NetConfig {
+            dropout: 0.0,
+            ..NetConfig::discriminator_narrow(inp)
+        },
     }
     .with_hidden(hidden);
     let mut net: Network<f32> = Network::new(cfg).unwrap();
     for p in net.params_mut() {
         let v = f32s(&st, &p.name);
-        assert_eq!(st.tensor(&p.name).unwrap().shape(), &p.shape[..], "{}", p.name);
+        assert_eq!(
+            st.tensor(&p.name).unwrap().shape(),
+            &p.shape[..],
+            "{}",
+            p.name
+        );
         p.value = v;
     }
     let loss = match case["loss"].as_str().unwrap() {
@@ -79,7 +97,12 @@ fn run_case(name: &str) {
     };
     let mut model = Model::from_network(net, train).unwrap();
     let x = f32s(&st, "x");
-    close(&format!("{name} out"), model.predict(&x).unwrap(), &f32s(&st, "out"), 1e-5);
+    close(
+        &format!("{name} out"),
+        model.predict(&x).unwrap(),
+        &f32s(&st, "out"),
+        1e-5,
+    );
     let yv;
     let yc;
     let targets = if loss == Loss::CrossEntropy {
@@ -93,11 +116,19 @@ fn run_case(name: &str) {
         let l = model.train_step(&x, targets).unwrap();
         if step == 1 {
             let tl = f32s(&st, "loss1")[0];
-            assert!((l as f32 - tl).abs() <= 1e-5 * tl.abs().max(1.0), "{name} loss {l} vs {tl}");
+            assert!(
+                (l as f32 - tl).abs() <= 1e-5 * tl.abs().max(1.0),
+                "{name} loss {l} vs {tl}"
+            );
         }
         if step == 1 || step == 3 {
             for p in model.network().params() {
-                close(&format!("{name} step{step}.{}", p.name), &p.value, &f32s(&st, &format!("step{step}.{}", p.name)), 1e-5);
+                close(
+                    &format!("{name} step{step}.{}", p.name),
+                    &p.value,
+                    &f32s(&st, &format!("step{step}.{}", p.name)),
+                    1e-5,
+                );
             }
         }
     }

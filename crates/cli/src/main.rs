@@ -14,6 +14,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Train CILO (or a baseline) from expert states, or resume a run.
+    Train(cmd::train::Args),
+    /// Evaluate a run's policy: P and AER over fresh episodes.
+    Eval(cmd::eval::Args),
     /// List the environments with their observation and action sizes and bounds.
     Envs(cmd::envs::Args),
     /// Replay an action sequence from a given state and record what the environment returns.
@@ -28,6 +32,8 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Train(args) => cmd::train::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
         Command::Envs(args) => cmd::envs::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Signature(args) => cmd::signature::run(args),

@@ -6,7 +6,10 @@ fn main() -> Result<(), envs::EnvError> {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(20_000);
-    println!("{:<22} {:>14} {:>18}", "env", "single steps/s", "vec 16x2 steps/s");
+    println!(
+        "{:<22} {:>14} {:>18}",
+        "env", "single steps/s", "vec 16x2 steps/s"
+    );
     for id in envs::ids() {
         let one = envs::bench::single_env_rate(id, steps)?;
         let vec = envs::bench::vec_env_rate(id, 16, 2, steps)?;

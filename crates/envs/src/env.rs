@@ -394,7 +394,12 @@ pub(crate) fn add_normal(rng: &mut ChaCha8Rng, scale: f64, base: &[f64], out: &m
 
 /// Copies `qpos[skip..]` then `qvel` (each entry clipped to `[-clip, clip]` when `clip` is
 /// given via `vel_clip`) into `out`; returns the number of entries written.
-pub(crate) fn write_pos_vel(sim: &Sim, skip: usize, vel_clip: Option<f64>, out: &mut [f64]) -> usize {
+pub(crate) fn write_pos_vel(
+    sim: &Sim,
+    skip: usize,
+    vel_clip: Option<f64>,
+    out: &mut [f64],
+) -> usize {
     let pos = &sim.qpos()[skip..];
     let vel = sim.qvel();
     out[..pos.len()].copy_from_slice(pos);

@@ -21,6 +21,8 @@
 //! # let _ = obs;
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod bench;
 mod env;
 mod error;

@@ -27,7 +27,7 @@ pub fn replay(
     actions: &[f64],
 ) -> Result<Replay, EnvError> {
     let a = env.action_dim();
-    if a == 0 || actions.len() % a != 0 {
+    if a == 0 || !actions.len().is_multiple_of(a) {
         return Err(EnvError::Shape {
             env: env.id().to_string(),
             problem: format!(

@@ -104,7 +104,12 @@ impl Sim {
     /// Actuator control ranges `(low, high)`: `actuator_ctrlrange`, which is what Gymnasium's
     /// action space is made of.
     pub fn ctrl_range(&self) -> (Vec<f64>, Vec<f64>) {
-        self.data.model().actuator_ctrlrange().iter().map(|r| (r[0], r[1])).unzip()
+        self.data
+            .model()
+            .actuator_ctrlrange()
+            .iter()
+            .map(|r| (r[0], r[1]))
+            .unzip()
     }
 
     /// Generalised positions.

@@ -29,8 +29,7 @@ impl BoxSpace {
     /// Whether `x` has the right length and lies inside the box.
     pub fn contains(&self, x: &[f64]) -> bool {
         x.len() == self.dim()
-            && x
-                .iter()
+            && x.iter()
                 .zip(self.low.iter().zip(&self.high))
                 .all(|(v, (lo, hi))| *lo <= *v && *v <= *hi)
     }

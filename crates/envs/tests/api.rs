@@ -49,9 +49,15 @@ fn bad_actions_are_errors_naming_the_env() {
     let mut env = make("Hopper-v5").unwrap();
     env.reset(Some(0));
     let e = env.step(&[0.0, 0.0]).err().unwrap();
-    assert!(e.to_string().contains("Hopper-v5") && e.to_string().contains("3"), "{e}");
+    assert!(
+        e.to_string().contains("Hopper-v5") && e.to_string().contains("3"),
+        "{e}"
+    );
     let e = env.step(&[0.0, f64::NAN, 0.0]).err().unwrap();
-    assert!(matches!(e, EnvError::ActionNotFinite { index: 1, .. }), "{e}");
+    assert!(
+        matches!(e, EnvError::ActionNotFinite { index: 1, .. }),
+        "{e}"
+    );
     assert!(env.step(&[0.0, f64::INFINITY, 0.0]).is_err());
     // Out of range is fine: MuJoCo clamps, the control cost uses the raw action.
     let s = env.step(&[5.0, -5.0, 5.0]).unwrap();
@@ -112,7 +118,10 @@ fn vec_env_matches_single_envs_and_autoresets() {
             }
         }
     }
-    assert!(ended > n, "constant actions should make hoppers fall: {ended}");
+    assert!(
+        ended > n,
+        "constant actions should make hoppers fall: {ended}"
+    );
     assert!(venv.step(&a[1..]).is_err());
 }
 

@@ -94,7 +94,10 @@ fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     for (ti, &(spec, gym_id, kwargs)) in tasks.iter().enumerate() {
         let mut env = envs::make(spec).unwrap();
-        let (low, high) = (env.action_space().low.clone(), env.action_space().high.clone());
+        let (low, high) = (
+            env.action_space().low.clone(),
+            env.action_space().high.clone(),
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(1000 + ti as u64);
         // Three reset states (Gymnasium's noise), one per action kind, plus a fourth: a reset
         // state with a larger velocity kick under random actions.
@@ -103,7 +106,9 @@ fn cases() -> Vec<Case> {
             let qpos0 = env.qpos().to_vec();
             let mut qvel0 = env.qvel().to_vec();
             if k == 3 {
-                qvel0.iter_mut().for_each(|v| *v += rng.random::<f64>() - 0.5);
+                qvel0
+                    .iter_mut()
+                    .for_each(|v| *v += rng.random::<f64>() - 0.5);
             }
             out.push(Case {
                 name: format!("{spec} #{k}"),
@@ -148,7 +153,12 @@ fn replay_matches_gymnasium() {
         .arg(&dir)
         .status()
         .unwrap_or_else(|e| panic!("cannot run {}: {e}; run scripts/setup", python.display()));
-    assert!(status.success(), "{} {} failed", python.display(), script.display());
+    assert!(
+        status.success(),
+        "{} {} failed",
+        python.display(),
+        script.display()
+    );
 
     let mut failures = Vec::new();
     for (k, c) in cases.iter().enumerate() {
@@ -158,7 +168,12 @@ fn replay_matches_gymnasium() {
         let rewards = read_f64(&dir.join(format!("{k}.rewards")));
         let terminated = read_flags(&dir.join(format!("{k}.terminated")));
         let truncated = read_flags(&dir.join(format!("{k}.truncated")));
-        assert_eq!(obs.len(), r.obs.len(), "{}: observation sizes differ", c.name);
+        assert_eq!(
+            obs.len(),
+            r.obs.len(),
+            "{}: observation sizes differ",
+            c.name
+        );
         let max_err = |a: &[f64], b: &[f64]| {
             a.iter()
                 .zip(b)
@@ -179,5 +194,9 @@ fn replay_matches_gymnasium() {
         }
     }
     let _ = fs::remove_dir_all(&dir);
-    assert!(failures.is_empty(), "parity failures:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "parity failures:\n{}",
+        failures.join("\n")
+    );
 }

@@ -7,8 +7,12 @@
 //! and the state of `N` paths stays in the L1 cache. Every level is updated per segment with
 //! Horner's rule (highest level first, in place), in the kernel's internal word order.
 
+use crate::aligned::AlignedBuf;
 use crate::layout::Layout;
 use crate::scalar::Scalar;
+
+/// Segments whose top-level contributions are added together in one pass.
+pub(crate) const LANE_CHUNK: usize = 4;
 
 /// Largest signature length (elements per path) for which the lane kernel is used.
 pub(crate) const MAX_LANE_SIG_LEN: usize = 512;
@@ -23,147 +27,321 @@ pub(crate) fn use_lanes<T>(lay: &Layout, batch: usize) -> bool {
     lay.depth >= 2 && lay.len() <= MAX_LANE_SIG_LEN && batch >= lanes::<T>() / 2
 }
 
-/// Scratch and state for one group of `N` paths.
+/// What the lane kernel's outer product does with its destination.
+#[derive(Clone, Copy)]
+pub(crate) enum OuterMode<'a, T> {
+    /// `out = t * f`.
+    Set,
+    /// `out += t * f`.
+    Acc,
+    /// `out = base + t * f`.
+    Base(&'a [T]),
+}
+
+macro_rules! lane_outer_avx512 {
+    ($name:ident, $t:ty, $lanes:literal, $load:ident, $store:ident, $add:ident, $mul:ident, $fma:ident) => {
+        /// The lane kernel's outer product for `$t` with AVX-512: for every element `w` of
+        /// `s` and `a` (`N` lanes each) and every lane vector `f_j` of `f`,
+        /// `out[j][w] = (s[w] + a[w]) * f_j`, or `+=` when `acc`.
+        ///
+        /// # Safety
+        /// The CPU must support avx512f (the slice shapes are asserted).
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        pub(crate) unsafe fn $name(
+            out: &mut [$t],
+            s: &[$t],
+            a: &[$t],
+            f: &[$t],
+            mode: OuterMode<'_, $t>,
+        ) {
+            use std::arch::x86_64::*;
+            const N: usize = $lanes;
+            let len = s.len() / N;
+            let d = f.len() / N;
+            assert!(s.len() == len * N && a.len() >= len * N && f.len() == d * N);
+            assert!(out.len() == len * d * N);
+            if let OuterMode::Base(b) = mode {
+                assert!(b.len() == out.len());
+            }
+            let (o, sp, ap, fp) = (out.as_mut_ptr(), s.as_ptr(), a.as_ptr(), f.as_ptr());
+            // SAFETY: `w < len`, `j < d`, so every access is inside the slices checked above;
+            // the unaligned load/store forms are used.
+            unsafe {
+                for w in 0..len {
+                    let t = $add($load(sp.add(w * N)), $load(ap.add(w * N)));
+                    for j in 0..d {
+                        let fj = $load(fp.add(j * N));
+                        let at = (j * len + w) * N;
+                        let dst = o.add(at);
+                        let r = match mode {
+                            OuterMode::Set => $mul(t, fj),
+                            OuterMode::Acc => $fma(t, fj, $load(dst)),
+                            OuterMode::Base(b) => $fma(t, fj, $load(b.as_ptr().add(at))),
+                        };
+                        $store(dst, r);
+                    }
+                }
+            }
+        }
+    };
+}
+
+macro_rules! lane_flush_avx512 {
+    ($name:ident, $t:ty, $lanes:literal, $vec:ty, $zero:ident, $load:ident, $store:ident, $fma:ident) => {
+        /// The lane kernel's top-level update for `$t` with AVX-512: `top[j][w] +=
+        /// sum_{t < rows} q[t][w] * h[t][j]`, each element one register of lanes; `top` has `d`
+        /// rows of `m` elements, `q` is `(rows, m)` and `h` is `(rows, d)`.
+        ///
+        /// # Safety
+        /// The CPU must support avx512f (the slice shapes are asserted).
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        pub(crate) unsafe fn $name(top: &mut [$t], q: &[$t], h: &[$t], rows: usize, d: usize) {
+            use std::arch::x86_64::*;
+            const N: usize = $lanes;
+            assert!(rows <= LANE_CHUNK && d > 0 && top.len() % (d * N) == 0);
+            let m = top.len() / (d * N);
+            assert!(q.len() >= rows * m * N && h.len() >= rows * d * N);
+            let (o, qp, hp) = (top.as_mut_ptr(), q.as_ptr(), h.as_ptr());
+            // SAFETY: `w < m`, `j < d`, `t < rows`: every access is inside the slices checked
+            // above; the unaligned load/store forms are used.
+            unsafe {
+                let mut qv: [$vec; LANE_CHUNK] = [$zero(); LANE_CHUNK];
+                for w in 0..m {
+                    for t in 0..rows {
+                        qv[t] = $load(qp.add((t * m + w) * N));
+                    }
+                    for j in 0..d {
+                        let dst = o.add((j * m + w) * N);
+                        let mut acc = $load(dst);
+                        if rows == LANE_CHUNK {
+                            for t in 0..LANE_CHUNK {
+                                acc = $fma(qv[t], $load(hp.add((t * d + j) * N)), acc);
+                            }
+                        } else {
+                            for t in 0..rows {
+                                acc = $fma(qv[t], $load(hp.add((t * d + j) * N)), acc);
+                            }
+                        }
+                        $store(dst, acc);
+                    }
+                }
+            }
+        }
+    };
+}
+
+lane_flush_avx512!(lane_flush_avx512_f64, f64, 8, __m512d, _mm512_setzero_pd, _mm512_loadu_pd,
+    _mm512_storeu_pd, _mm512_fmadd_pd);
+lane_flush_avx512!(lane_flush_avx512_f32, f32, 16, __m512, _mm512_setzero_ps, _mm512_loadu_ps,
+    _mm512_storeu_ps, _mm512_fmadd_ps);
+
+lane_outer_avx512!(lane_outer_avx512_f64, f64, 8, _mm512_loadu_pd, _mm512_storeu_pd,
+    _mm512_add_pd, _mm512_mul_pd, _mm512_fmadd_pd);
+lane_outer_avx512!(lane_outer_avx512_f32, f32, 16, _mm512_loadu_ps, _mm512_storeu_ps,
+    _mm512_add_ps, _mm512_mul_ps, _mm512_fmadd_ps);
+
+/// Scratch and state for one group of `N` paths. Every buffer is flat: element `e` of a
+/// tensor occupies `[e * N, (e + 1) * N)`, one value per lane.
 pub(crate) struct LaneWorkspace<T, const N: usize> {
     perm: Vec<usize>,
     recip: Vec<T>,
-    sig: Vec<[T; N]>,
-    a: Vec<[T; N]>,
-    b: Vec<[T; N]>,
-    tmp: Vec<[T; N]>,
-    h: Vec<[T; N]>,
-    hc: Vec<[T; N]>,
+    sig: AlignedBuf<T>,
+    a: AlignedBuf<T>,
+    b: AlignedBuf<T>,
+    tmp: AlignedBuf<T>,
+    hc: AlignedBuf<T>,
+    /// Increments of the current chunk of segments, `(LANE_CHUNK, d)` lane vectors.
+    hs: AlignedBuf<T>,
+    /// Rows `Q_t` (see [`crate::kernel`]) of the current chunk, `(LANE_CHUNK, d^{k-1})`.
+    qs: AlignedBuf<T>,
 }
 
 impl<T: Scalar, const N: usize> LaneWorkspace<T, N> {
     /// Scratch for the given layout.
     pub(crate) fn new(lay: &Layout) -> Self {
         let m = lay.d.pow((lay.depth - 1) as u32);
-        let z = [T::ZERO; N];
         Self {
             perm: crate::kernel::internal_permutation(lay),
             recip: (0..=lay.depth)
                 .map(|i| T::from_f64(if i == 0 { 0.0 } else { 1.0 / i as f64 }))
                 .collect(),
-            sig: vec![z; lay.len()],
-            a: vec![z; m],
-            b: vec![z; m],
-            tmp: vec![z; m],
-            h: vec![z; lay.d],
-            hc: vec![z; lay.d],
+            sig: AlignedBuf::zeros(lay.len() * N),
+            a: AlignedBuf::zeros(m * N),
+            b: AlignedBuf::zeros(m * N),
+            tmp: AlignedBuf::zeros(m * N),
+            hc: AlignedBuf::zeros(lay.d * N),
+            hs: AlignedBuf::zeros(LANE_CHUNK * lay.d * N),
+            qs: AlignedBuf::zeros(LANE_CHUNK * m * N),
         }
     }
 }
 
+/// `out[j][w] = (s[w] + a[w]) * f_j`, combined with the destination as `mode` says, for every
+/// element `w` of `s` and lane vector `f_j` of `f`; rows of `out` have `s.len()` values.
+/// AVX-512 when `AVX512`.
 #[inline(always)]
-fn add<T: Scalar, const N: usize>(x: &[T; N], y: &[T; N]) -> [T; N] {
-    let mut o = [T::ZERO; N];
-    for l in 0..N {
-        o[l] = x[l] + y[l];
-    }
-    o
-}
-
-/// `tmp[w] = s[w] + a[w]`, then `b[j*len + w] = tmp[w] * hc[j]`.
-#[inline(always)]
-fn outer_into<T: Scalar, const N: usize>(
-    b: &mut [[T; N]],
-    s: &[[T; N]],
-    a: &[[T; N]],
-    tmp: &mut [[T; N]],
-    hc: &[[T; N]],
+fn outer<T: Scalar, const N: usize, const AVX512: bool>(
+    out: &mut [T],
+    s: &[T],
+    a: &[T],
+    tmp: &mut [T],
+    f: &[T],
+    mode: OuterMode<'_, T>,
 ) {
     let len = s.len();
-    let tmp = &mut tmp[..len];
-    for ((t, x), y) in tmp.iter_mut().zip(s).zip(&a[..len]) {
-        *t = add(x, y);
+    if AVX512 {
+        // SAFETY: `AVX512` is only true inside `run_group_avx512`, which runs only on CPUs
+        // with avx512f and with `N` lanes filling a 512-bit register; shapes are asserted.
+        unsafe { T::lane_outer_avx512(out, s, &a[..len], f, mode) };
+        return;
     }
-    for (row, f) in b.chunks_exact_mut(len).zip(hc) {
-        for (o, t) in row.iter_mut().zip(tmp.iter()) {
+    let tmp = &mut tmp[..len];
+    for ((t, &x), &y) in tmp.iter_mut().zip(s).zip(&a[..len]) {
+        *t = x + y;
+    }
+    for (j, (row, fj)) in out.chunks_exact_mut(len).zip(f.chunks_exact(N)).enumerate() {
+        for (w, (o, t)) in row.chunks_exact_mut(N).zip(tmp.chunks_exact(N)).enumerate() {
             for l in 0..N {
-                o[l] = t[l] * f[l];
+                let v = t[l] * fj[l];
+                o[l] = match mode {
+                    OuterMode::Set => v,
+                    OuterMode::Acc => o[l] + v,
+                    OuterMode::Base(b) => b[(j * len) + w * N + l] + v,
+                };
             }
         }
     }
 }
 
-/// `tmp[w] = s[w] + a[w]`, then `out[j*len + w] += tmp[w] * h[j]`.
+/// Horner's rule for level `m` up to its last factor (see [`crate::kernel`]): leaves a level
+/// `top + 1` tensor in `ws.a`, for the segment in row `row` of `ws.hs`.
 #[inline(always)]
-fn outer_acc<T: Scalar, const N: usize>(
-    out: &mut [[T; N]],
-    s: &[[T; N]],
-    a: &[[T; N]],
-    tmp: &mut [[T; N]],
-    h: &[[T; N]],
+fn horner<T: Scalar, const N: usize, const AVX512: bool>(
+    lay: &Layout,
+    ws: &mut LaneWorkspace<T, N>,
+    row: usize,
+    m: usize,
+    top: usize,
 ) {
-    let len = s.len();
-    let tmp = &mut tmp[..len];
-    for ((t, x), y) in tmp.iter_mut().zip(s).zip(&a[..len]) {
-        *t = add(x, y);
+    let d = lay.d;
+    let h = &ws.hs[row * d * N..(row + 1) * d * N];
+    let c0 = ws.recip[m];
+    for (a, &x) in ws.a[..d * N].iter_mut().zip(h) {
+        *a = x * c0;
     }
-    for (row, f) in out.chunks_exact_mut(len).zip(h) {
-        for (o, t) in row.iter_mut().zip(tmp.iter()) {
-            for l in 0..N {
-                o[l] += t[l] * f[l];
-            }
+    for i in 1..=top {
+        let c = ws.recip[m - i];
+        for (hc, &x) in ws.hc.iter_mut().zip(h) {
+            *hc = x * c;
         }
+        let si = &ws.sig[lay.offsets[i - 1] * N..lay.offsets[i] * N];
+        let out_len = si.len() * d;
+        outer::<T, N, AVX512>(&mut ws.b[..out_len], si, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Set);
+        std::mem::swap(&mut ws.a, &mut ws.b);
     }
 }
 
-/// One segment (increments in `ws.h`) for all lanes.
+/// One segment (increments in row `row` of `ws.hs`) for all lanes: stores `Q_t` in row `row`
+/// of `ws.qs` and updates levels `1..k` in place.
 #[inline(always)]
-fn step<T: Scalar, const N: usize>(lay: &Layout, ws: &mut LaneWorkspace<T, N>) {
+fn step<T: Scalar, const N: usize, const AVX512: bool>(
+    lay: &Layout,
+    ws: &mut LaneWorkspace<T, N>,
+    row: usize,
+) {
     let d = lay.d;
     let k = lay.depth;
-    for m in (2..=k).rev() {
-        let c0 = ws.recip[m];
-        for (a, h) in ws.a.iter_mut().zip(&ws.h) {
-            for l in 0..N {
-                a[l] = h[l] * c0;
-            }
+    // Q_t = S^{k-1} + (S^{k-2} + a) (x) h / 2, the last Horner step fused with the sum.
+    let ml = lay.offsets[k - 1] - lay.offsets[k - 2];
+    let q = &mut ws.qs[row * ml * N..(row + 1) * ml * N];
+    let sk1 = &ws.sig[lay.offsets[k - 2] * N..lay.offsets[k - 1] * N];
+    if k == 2 {
+        let h = &ws.hs[row * d * N..(row + 1) * d * N];
+        let c = ws.recip[2];
+        for ((q, &x), &y) in q.iter_mut().zip(sk1).zip(h) {
+            *q = x + y * c;
         }
-        for i in 1..=m - 2 {
-            let c = ws.recip[m - i];
-            for (hc, h) in ws.hc.iter_mut().zip(&ws.h) {
+    } else {
+        horner::<T, N, AVX512>(lay, ws, row, k, k - 3);
+        let h = &ws.hs[row * d * N..(row + 1) * d * N];
+        let c = ws.recip[2];
+        for (hc, &x) in ws.hc.iter_mut().zip(h) {
+            *hc = x * c;
+        }
+        let q = &mut ws.qs[row * ml * N..(row + 1) * ml * N];
+        let sk1 = &ws.sig[lay.offsets[k - 2] * N..lay.offsets[k - 1] * N];
+        let sk2 = &ws.sig[lay.offsets[k - 3] * N..lay.offsets[k - 2] * N];
+        outer::<T, N, AVX512>(q, sk2, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Base(sk1));
+    }
+    for m in (2..k).rev() {
+        horner::<T, N, AVX512>(lay, ws, row, m, m - 2);
+        let h = &ws.hs[row * d * N..(row + 1) * d * N];
+        let (lo, hi) = ws.sig.split_at_mut(lay.offsets[m - 1] * N);
+        let prev = &lo[lay.offsets[m - 2] * N..];
+        let cur = &mut hi[..prev.len() * d];
+        outer::<T, N, AVX512>(cur, prev, &ws.a, &mut ws.tmp, h, OuterMode::Acc);
+    }
+    let h = &ws.hs[row * d * N..(row + 1) * d * N];
+    for (s, &x) in ws.sig[..d * N].iter_mut().zip(h) {
+        *s += x;
+    }
+}
+
+/// Adds `sum_t Q_t (x) h_t` over the first `rows` rows of the chunk to the top level.
+#[inline(always)]
+fn flush<T: Scalar, const N: usize, const AVX512: bool>(
+    lay: &Layout,
+    ws: &mut LaneWorkspace<T, N>,
+    rows: usize,
+) {
+    let d = lay.d;
+    let k = lay.depth;
+    let top = &mut ws.sig[lay.offsets[k - 1] * N..];
+    if AVX512 {
+        // SAFETY: as in `outer`; shapes are asserted inside.
+        unsafe { T::lane_flush_avx512(top, &ws.qs, &ws.hs, rows, d) };
+        return;
+    }
+    let ml = top.len() / d;
+    for t in 0..rows {
+        let q = &ws.qs[t * ml..(t + 1) * ml];
+        let h = &ws.hs[t * d * N..(t + 1) * d * N];
+        for (row, hj) in top.chunks_exact_mut(ml).zip(h.chunks_exact(N)) {
+            for (o, qw) in row.chunks_exact_mut(N).zip(q.chunks_exact(N)) {
                 for l in 0..N {
-                    hc[l] = h[l] * c;
+                    o[l] += qw[l] * hj[l];
                 }
             }
-            let si = &ws.sig[lay.offsets[i - 1]..lay.offsets[i]];
-            let out_len = si.len() * d;
-            outer_into(&mut ws.b[..out_len], si, &ws.a, &mut ws.tmp, &ws.hc);
-            std::mem::swap(&mut ws.a, &mut ws.b);
-        }
-        let (lo, hi) = ws.sig.split_at_mut(lay.offsets[m - 1]);
-        let prev = &lo[lay.offsets[m - 2]..];
-        let cur = &mut hi[..prev.len() * d];
-        outer_acc(cur, prev, &ws.a, &mut ws.tmp, &ws.h);
-    }
-    for (s, h) in ws.sig[..d].iter_mut().zip(&ws.h) {
-        for l in 0..N {
-            s[l] += h[l];
         }
     }
 }
 
 #[inline(always)]
-fn run_group_impl<T: Scalar, const N: usize>(
+fn run_group_impl<T: Scalar, const N: usize, const AVX512: bool>(
     lay: &Layout,
     ws: &mut LaneWorkspace<T, N>,
     paths: &[&[T]; N],
     n: usize,
 ) {
     let d = lay.d;
-    ws.sig.iter_mut().for_each(|x| *x = [T::ZERO; N]);
+    ws.sig.iter_mut().for_each(|x| *x = T::ZERO);
+    let mut rows = 0;
     for t in 1..n {
         for j in 0..d {
-            let h = &mut ws.h[j];
             for l in 0..N {
-                h[l] = paths[l][t * d + j] - paths[l][(t - 1) * d + j];
+                ws.hs[(rows * d + j) * N + l] = paths[l][t * d + j] - paths[l][(t - 1) * d + j];
             }
         }
-        step(lay, ws);
+        step::<T, N, AVX512>(lay, ws, rows);
+        rows += 1;
+        if rows == LANE_CHUNK {
+            flush::<T, N, AVX512>(lay, ws, rows);
+            rows = 0;
+        }
     }
+    flush::<T, N, AVX512>(lay, ws, rows);
 }
 
 /// Signatures of `N` paths of `n` points each; writes path `l`'s signature (public order)
@@ -177,21 +355,22 @@ pub(crate) fn run_group<T: Scalar, const N: usize>(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if crate::kernel::simd::has_avx512() {
-            // SAFETY: the CPU supports every feature `run_group_avx512` is compiled for.
+        if crate::kernel::simd::has_avx512() && N * std::mem::size_of::<T>() == 64 {
+            // SAFETY: the CPU supports every feature `run_group_avx512` is compiled for, and
+            // `N` lanes of `T` fill exactly one 512-bit register as the intrinsics assume.
             unsafe { run_group_avx512(lay, ws, paths, n) };
         } else if crate::kernel::simd::has_avx2() {
             // SAFETY: the CPU supports every feature `run_group_avx2` is compiled for.
             unsafe { run_group_avx2(lay, ws, paths, n) };
         } else {
-            run_group_impl(lay, ws, paths, n);
+            run_group_impl::<T, N, false>(lay, ws, paths, n);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    run_group_impl(lay, ws, paths, n);
+    run_group_impl::<T, N, false>(lay, ws, paths, n);
     for (l, o) in out.iter_mut().enumerate() {
         for (x, &p) in o.iter_mut().zip(&ws.perm) {
-            *x = ws.sig[p][l];
+            *x = ws.sig[p * N + l];
         }
     }
 }
@@ -199,7 +378,7 @@ pub(crate) fn run_group<T: Scalar, const N: usize>(
 /// The lane kernel compiled with AVX-512 (see [`crate::kernel`]'s `simd` module).
 ///
 /// # Safety
-/// The CPU must support avx512f, avx512vl, avx2 and fma.
+/// The CPU must support avx512f, avx512vl, avx2 and fma, and `N * size_of::<T>() == 64`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
 unsafe fn run_group_avx512<T: Scalar, const N: usize>(
@@ -208,7 +387,7 @@ unsafe fn run_group_avx512<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_impl(lay, ws, paths, n)
+    run_group_impl::<T, N, true>(lay, ws, paths, n)
 }
 
 /// The lane kernel compiled with AVX2.
@@ -223,5 +402,5 @@ unsafe fn run_group_avx2<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_impl(lay, ws, paths, n)
+    run_group_impl::<T, N, false>(lay, ws, paths, n)
 }

@@ -18,6 +18,7 @@
 //! assert_eq!(s, vec![9.0, 189.0, 40.5, 970.5, 730.5, 17860.5]);
 //! ```
 
+mod aligned;
 mod backprop;
 mod error;
 mod kernel;

@@ -55,6 +55,25 @@ pub trait Scalar:
         c: &mut [Self],
         c_strides: (usize, usize),
     );
+    /// Outer product of the lane kernel with AVX-512: `out[j][w] = (s[w] + a[w]) * f_j`
+    /// (`+=` when `acc`), where each element holds one 512-bit register of lanes.
+    ///
+    /// # Safety
+    /// The CPU must support avx512f (slice shapes are asserted).
+    #[doc(hidden)]
+    unsafe fn lane_outer_avx512(
+        out: &mut [Self],
+        s: &[Self],
+        a: &[Self],
+        f: &[Self],
+        mode: crate::lanes::OuterMode<'_, Self>,
+    );
+    /// Top-level update of the lane kernel with AVX-512: `top[j][w] += sum_t q[t][w] h[t][j]`.
+    ///
+    /// # Safety
+    /// The CPU must support avx512f (slice shapes are asserted).
+    #[doc(hidden)]
+    unsafe fn lane_flush_avx512(top: &mut [Self], q: &[Self], h: &[Self], rows: usize, d: usize);
 }
 
 /// Index one past the last element a strided `rows x cols` matrix touches.
@@ -67,8 +86,40 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $gemm:ident) => {
+    ($t:ty, $gemm:ident, $rows:ident, $flush:ident) => {
         impl Scalar for $t {
+            #[inline(always)]
+            unsafe fn lane_flush_avx512(top: &mut [Self], q: &[Self], h: &[Self], rows: usize, d: usize) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
+                unsafe {
+                    crate::lanes::$flush(top, q, h, rows, d)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (top, q, h, rows, d);
+                    unreachable!("AVX-512 only exists on x86_64")
+                }
+            }
+            #[inline(always)]
+            unsafe fn lane_outer_avx512(
+                out: &mut [Self],
+                s: &[Self],
+                a: &[Self],
+                f: &[Self],
+                mode: crate::lanes::OuterMode<'_, Self>,
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
+                unsafe {
+                    crate::lanes::$rows(out, s, a, f, mode)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (out, s, a, f, mode);
+                    unreachable!("AVX-512 only exists on x86_64")
+                }
+            }
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             #[inline]
@@ -126,5 +177,5 @@ macro_rules! impl_scalar {
     };
 }
 
-impl_scalar!(f32, sgemm);
-impl_scalar!(f64, dgemm);
+impl_scalar!(f32, sgemm, lane_outer_avx512_f32, lane_flush_avx512_f32);
+impl_scalar!(f64, dgemm, lane_outer_avx512_f64, lane_flush_avx512_f64);

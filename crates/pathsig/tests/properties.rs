@@ -180,15 +180,28 @@ fn streaming_equals_one_shot() {
 
 #[test]
 fn batch_equals_one_shot() {
+    // Batch sizes around the lane counts (8 for f64, 16 for f32) exercise the lane kernel
+    // for small signatures, including a padded last group.
     for (i, &(d, k, n)) in SHAPES.iter().enumerate() {
-        let b = 5;
-        let paths = random_path(700 + i as u64, b * n, d, 0.3);
-        let l = sig_length(d, k).unwrap();
-        let out = pathsig::signature_batch(&paths, b, d, k).unwrap();
-        assert_eq!(out.len(), b * l);
-        for j in 0..b {
-            let one = signature(&paths[j * n * d..(j + 1) * n * d], d, k).unwrap();
-            assert_eq!(&out[j * l..(j + 1) * l], &one[..], "batch row {j}");
+        for b in [1usize, 5, 8, 13, 17] {
+            let paths = random_path(700 + i as u64, b * n, d, 0.3);
+            let l = sig_length(d, k).unwrap();
+            let out = pathsig::signature_batch(&paths, b, d, k).unwrap();
+            assert_eq!(out.len(), b * l);
+            let p32: Vec<f32> = paths.iter().map(|&x| x as f32).collect();
+            let out32 = pathsig::signature_batch(&p32, b, d, k).unwrap();
+            for j in 0..b {
+                let one = signature(&paths[j * n * d..(j + 1) * n * d], d, k).unwrap();
+                let row = &out[j * l..(j + 1) * l];
+                assert_sig_close(row, &one, d, k, 1e-10, &format!("batch {b} row {j}"));
+                let one32 = signature(&p32[j * n * d..(j + 1) * n * d], d, k).unwrap();
+                let up = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+                let row32 = up(&out32[j * l..(j + 1) * l]);
+                let scale = one.iter().fold(1e-3f64, |m, x| m.max(x.abs()));
+                for (a, c) in row32.iter().zip(up(&one32)) {
+                    assert!((a - c).abs() <= 1e-4 * scale, "f32 batch {b} row {j}");
+                }
+            }
         }
     }
 }

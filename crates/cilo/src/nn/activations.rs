@@ -74,7 +74,9 @@ impl Activation {
         let w = db.len();
         match self {
             Activation::Tanh => {
-                if let (Some(d32), Some(y32), Some(b32)) = (as_f32_mut(dy), as_f32(y), as_f32_mut(db)) {
+                if let (Some(d32), Some(y32), Some(b32)) =
+                    (as_f32_mut(dy), as_f32(y), as_f32_mut(db))
+                {
                     simd::tanh_back_f32(d32, y32, b32);
                     return;
                 }

@@ -113,8 +113,14 @@ const CHUNK: usize = 1 << 15;
 impl<T: Float> Adam<T> {
     /// A fresh optimiser (step 0, zero moments).
     pub fn new(config: AdamConfig) -> Result<Self> {
-        if !(config.lr >= 0.0 && config.eps >= 0.0 && (0.0..1.0).contains(&config.beta1) && (0.0..1.0).contains(&config.beta2)) {
-            return Err(NnError::Config(format!("bad Adam hyper-parameters {config:?}")));
+        if !(config.lr >= 0.0
+            && config.eps >= 0.0
+            && (0.0..1.0).contains(&config.beta1)
+            && (0.0..1.0).contains(&config.beta2))
+        {
+            return Err(NnError::Config(format!(
+                "bad Adam hyper-parameters {config:?}"
+            )));
         }
         if let Some(c) = config.grad_clamp {
             if c.is_nan() || c <= 0.0 {
@@ -188,7 +194,9 @@ impl<T: Float> Adam<T> {
             let n = p.len();
             if let State::Empty = state {
                 *state = match &self.config.state {
-                    StateStorage::File { dir, min_len } if n >= *min_len => new_state_file::<T>(dir, n)?,
+                    StateStorage::File { dir, min_len } if n >= *min_len => {
+                        new_state_file::<T>(dir, n)?
+                    }
                     _ => State::Memory {
                         m: vec![T::ZERO; n],
                         v: vec![T::ZERO; n],
@@ -230,34 +238,35 @@ impl<T: Float> Adam<T> {
                 },
                 State::File { file, len } => {
                     let len = *len;
+                    let file = &*file;
                     let sz = std::mem::size_of::<T>();
                     let bl = BLOCK_ROWS * cols;
-                    let mut mbuf = vec![T::ZERO; bl];
-                    let mut vbuf = vec![T::ZERO; bl];
-                    let mut gbuf = vec![T::ZERO; bl];
-                    let mut r0 = 0;
-                    while r0 < rows {
-                        let nr = BLOCK_ROWS.min(rows - r0);
-                        let e0 = r0 * cols;
-                        let ne = nr * cols;
-                        let (mb, vb, gb) = (&mut mbuf[..ne], &mut vbuf[..ne], &mut gbuf[..ne]);
-                        let io = |e: std::io::Error| NnError::Io {
+                    let grad = &p.grad;
+                    // Blocks in parallel, each with its own buffers (threads x 3 x 5.7 MB for D).
+                    p.value
+                        .par_chunks_mut(bl)
+                        .enumerate()
+                        .try_for_each_init(
+                            || (vec![T::ZERO; bl], vec![T::ZERO; bl], vec![T::ZERO; bl]),
+                            |(mbuf, vbuf, gbuf), (bi, pw)| -> std::io::Result<()> {
+                                let r0 = bi * BLOCK_ROWS;
+                                let ne = pw.len();
+                                let nr = ne / cols;
+                                let e0 = r0 * cols;
+                                let (mb, vb, gb) =
+                                    (&mut mbuf[..ne], &mut vbuf[..ne], &mut gbuf[..ne]);
+                                file.read_exact_at(as_bytes_mut(mb), (e0 * sz) as u64)?;
+                                file.read_exact_at(as_bytes_mut(vb), ((len + e0) * sz) as u64)?;
+                                grad_rows(grad, rows, cols, r0, nr, gb);
+                                update(pw, gb, mb, vb, k);
+                                file.write_all_at(as_bytes(mb), (e0 * sz) as u64)?;
+                                file.write_all_at(as_bytes(vb), ((len + e0) * sz) as u64)
+                            },
+                        )
+                        .map_err(|e| NnError::Io {
                             path: "<adam state file>".into(),
                             source: e,
-                        };
-                        file.read_exact_at(as_bytes_mut(mb), (e0 * sz) as u64).map_err(io)?;
-                        file.read_exact_at(as_bytes_mut(vb), ((len + e0) * sz) as u64).map_err(io)?;
-                        grad_rows(&p.grad, rows, cols, r0, nr, gb);
-                        let pw = &mut p.value[e0..e0 + ne];
-                        pw.par_chunks_mut(cols)
-                            .zip(gb.par_chunks(cols))
-                            .zip(mb.par_chunks_mut(cols))
-                            .zip(vb.par_chunks_mut(cols))
-                            .for_each(|(((pw, g), mw), vw)| update(pw, g, mw, vw, k));
-                        file.write_all_at(as_bytes(mb), (e0 * sz) as u64).map_err(io)?;
-                        file.write_all_at(as_bytes(vb), ((len + e0) * sz) as u64).map_err(io)?;
-                        r0 += nr;
-                    }
+                        })?;
                 }
                 State::Empty => unreachable!("initialised above"),
             }
@@ -284,7 +293,14 @@ fn new_state_file<T: Float>(dir: &std::path::Path, n: usize) -> Result<State<T>>
 }
 
 /// Fills `out` (`nr x cols`) with rows `r0..r0+nr` of the gradient.
-fn grad_rows<T: Float>(grad: &Grad<T>, rows: usize, cols: usize, r0: usize, nr: usize, out: &mut [T]) {
+fn grad_rows<T: Float>(
+    grad: &Grad<T>,
+    rows: usize,
+    cols: usize,
+    r0: usize,
+    nr: usize,
+    out: &mut [T],
+) {
     match grad {
         Grad::Dense(g) => out.copy_from_slice(&g[r0 * cols..(r0 + nr) * cols]),
         Grad::Factored { coef, x, batch } => {

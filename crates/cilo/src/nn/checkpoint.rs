@@ -25,9 +25,18 @@ fn sidecar(path: &Path) -> PathBuf {
 }
 
 /// Writes `bytes_fn`'s output to `path` atomically (temp file + fsync + rename).
-fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+fn atomic_write(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let f = File::create(&tmp)?;
@@ -47,7 +56,8 @@ fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> std::io
 /// Saves the parameters and the architecture of `net` to `path` (and `path` with extension
 /// `.json`).
 pub fn save<T: Float>(net: &Network<T>, path: &Path) -> Result<()> {
-    let arch = serde_json::to_string(net.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
+    let arch =
+        serde_json::to_string(net.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
     let sz = std::mem::size_of::<T>();
     let mut header = serde_json::Map::new();
     let mut meta = serde_json::Map::new();
@@ -77,7 +87,8 @@ pub fn save<T: Float>(net: &Network<T>, path: &Path) -> Result<()> {
         }
         Ok(())
     })?;
-    let pretty = serde_json::to_string_pretty(net.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
+    let pretty = serde_json::to_string_pretty(net.config())
+        .map_err(|e| NnError::Checkpoint(e.to_string()))?;
     atomic_write(&sidecar(path), |w| w.write_all(pretty.as_bytes()))
 }
 
@@ -107,8 +118,11 @@ fn read_header(path: &Path, f: &mut File) -> Result<Header> {
     }
     let mut h = vec![0u8; n as usize];
     f.read_exact(&mut h).map_err(|e| io_err(path, e))?;
-    let v: serde_json::Value = serde_json::from_slice(&h).map_err(|e| bad(path, format!("bad header: {e}")))?;
-    let obj = v.as_object().ok_or_else(|| bad(path, "header is not an object"))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&h).map_err(|e| bad(path, format!("bad header: {e}")))?;
+    let obj = v
+        .as_object()
+        .ok_or_else(|| bad(path, "header is not an object"))?;
     let mut entries = BTreeMap::new();
     let mut metadata = BTreeMap::new();
     for (k, e) in obj {
@@ -123,14 +137,31 @@ fn read_header(path: &Path, f: &mut File) -> Result<Header> {
         let dtype = e["dtype"].as_str().unwrap_or_default().to_string();
         let shape: Vec<usize> = e["shape"]
             .as_array()
-            .map(|a| a.iter().filter_map(|x| x.as_u64().map(|x| x as usize)).collect())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_u64().map(|x| x as usize))
+                    .collect()
+            })
             .ok_or_else(|| bad(path, format!("tensor {k} has no shape")))?;
-        let off = e["data_offsets"].as_array().ok_or_else(|| bad(path, format!("tensor {k} has no offsets")))?;
-        let (start, end) = match (off.first().and_then(|x| x.as_u64()), off.get(1).and_then(|x| x.as_u64())) {
+        let off = e["data_offsets"]
+            .as_array()
+            .ok_or_else(|| bad(path, format!("tensor {k} has no offsets")))?;
+        let (start, end) = match (
+            off.first().and_then(|x| x.as_u64()),
+            off.get(1).and_then(|x| x.as_u64()),
+        ) {
             (Some(a), Some(b)) if a <= b => (a as usize, b as usize),
             _ => return Err(bad(path, format!("tensor {k} has bad offsets"))),
         };
-        entries.insert(k.clone(), Entry { dtype, shape, start, end });
+        entries.insert(
+            k.clone(),
+            Entry {
+                dtype,
+                shape,
+                start,
+                end,
+            },
+        );
     }
     Ok(Header {
         entries,
@@ -169,13 +200,24 @@ pub fn load_into<T: Float>(net: &mut Network<T>, path: &Path) -> Result<()> {
             None => problems.push(format!("missing {} {:?}", p.name, p.shape)),
             Some(e) => {
                 if e.shape != p.shape {
-                    problems.push(format!("{}: shape {:?} in file, {:?} expected", p.name, e.shape, p.shape));
+                    problems.push(format!(
+                        "{}: shape {:?} in file, {:?} expected",
+                        p.name, e.shape, p.shape
+                    ));
                 } else if e.dtype != "F32" && e.dtype != "F64" {
-                    problems.push(format!("{}: dtype {} not supported (F32 or F64)", p.name, e.dtype));
+                    problems.push(format!(
+                        "{}: dtype {} not supported (F32 or F64)",
+                        p.name, e.dtype
+                    ));
                 } else {
                     let esz = if e.dtype == "F32" { 4 } else { 8 };
                     if e.end - e.start != p.len() * esz {
-                        problems.push(format!("{}: {} bytes for {} elements", p.name, e.end - e.start, p.len()));
+                        problems.push(format!(
+                            "{}: {} bytes for {} elements",
+                            p.name,
+                            e.end - e.start,
+                            p.len()
+                        ));
                     }
                 }
             }
@@ -201,9 +243,17 @@ pub fn load_into<T: Float>(net: &mut Network<T>, path: &Path) -> Result<()> {
             f.read_exact_at(b, h.data_start + (e.start + done * esz) as u64)
                 .map_err(|err| io_err(path, err))?;
             let vals: Vec<T> = if is32 {
-                f32::from_le_bytes_vec(b).unwrap_or_default().into_iter().map(|x| T::from_f64(x as f64)).collect()
+                f32::from_le_bytes_vec(b)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|x| T::from_f64(x as f64))
+                    .collect()
             } else {
-                f64::from_le_bytes_vec(b).unwrap_or_default().into_iter().map(T::from_f64).collect()
+                f64::from_le_bytes_vec(b)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(T::from_f64)
+                    .collect()
             };
             p.value[done..done + k].copy_from_slice(&vals);
             done += k;

@@ -117,7 +117,7 @@ impl Float for f32 {
         xs.iter().flat_map(|x| x.to_le_bytes()).collect()
     }
     fn from_le_bytes_vec(bytes: &[u8]) -> Option<Vec<Self>> {
-        if bytes.len() % 4 != 0 {
+        if !bytes.len().is_multiple_of(4) {
             return None;
         }
         Some(
@@ -166,7 +166,7 @@ impl Float for f64 {
         xs.iter().flat_map(|x| x.to_le_bytes()).collect()
     }
     fn from_le_bytes_vec(bytes: &[u8]) -> Option<Vec<Self>> {
-        if bytes.len() % 8 != 0 {
+        if !bytes.len().is_multiple_of(8) {
             return None;
         }
         Some(
@@ -287,13 +287,7 @@ pub mod simd {
     ///
     /// `step_size = lr / (1 - beta1^t)`, `bc2_sqrt = sqrt(1 - beta2^t)`.
     #[inline(always)]
-    fn adam_body(
-        p: &mut [f32],
-        g: &[f32],
-        m: &mut [f32],
-        v: &mut [f32],
-        k: AdamScalars,
-    ) {
+    fn adam_body(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamScalars) {
         let n = p.len().min(g.len()).min(m.len()).min(v.len());
         let (p, g, m, v) = (&mut p[..n], &g[..n], &mut m[..n], &mut v[..n]);
         for i in 0..n {

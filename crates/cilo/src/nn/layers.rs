@@ -104,7 +104,18 @@ impl<T: Float> Param<T> {
                 let rows = coef.len() / batch.max(&1);
                 let cols = x.len() / batch.max(&1);
                 let mut g = vec![T::ZERO; rows * cols];
-                matmul(&mut g, coef, x, rows, cols, *batch, true, false, T::ONE, false);
+                matmul(
+                    &mut g,
+                    coef,
+                    x,
+                    rows,
+                    cols,
+                    *batch,
+                    true,
+                    false,
+                    T::ONE,
+                    false,
+                );
                 g
             }
         }
@@ -164,7 +175,18 @@ pub(crate) fn linear_backward<T: Float>(
         matmul(gw, dz, x, out, inp, batch, true, false, T::ONE, false);
     }
     if let Some(dx) = dx {
-        matmul(dx, dz, &w.value, batch, inp, out, false, false, T::ONE, false);
+        matmul(
+            dx,
+            dz,
+            &w.value,
+            batch,
+            inp,
+            out,
+            false,
+            false,
+            T::ONE,
+            false,
+        );
     }
 }
 

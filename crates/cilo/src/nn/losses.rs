@@ -111,7 +111,11 @@ impl Loss {
                 }
                 let k = scale / rows.max(1) as f64;
                 let mut sum = 0.0f64;
-                for ((row, g), &label) in pred.chunks_exact(width).zip(grad.chunks_exact_mut(width)).zip(labels) {
+                for ((row, g), &label) in pred
+                    .chunks_exact(width)
+                    .zip(grad.chunks_exact_mut(width))
+                    .zip(labels)
+                {
                     let mx = row.iter().fold(f64::NEG_INFINITY, |a, v| a.max(v.to_f64()));
                     let z: f64 = row.iter().map(|v| (v.to_f64() - mx).exp()).sum();
                     let lse = mx + z.ln();

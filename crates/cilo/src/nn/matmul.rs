@@ -22,7 +22,10 @@ pub fn matmul<T: Float>(
     scale: T,
     accumulate: bool,
 ) {
-    assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n, "matmul: bad sizes");
+    assert!(
+        c.len() >= m * n && a.len() >= m * k && b.len() >= k * n,
+        "matmul: bad sizes"
+    );
     if m == 0 || n == 0 {
         return;
     }
@@ -48,20 +51,44 @@ pub fn matmul<T: Float>(
             return;
         }
         let av = if ta {
-            super::sgemm::View { data: a, rs: 1, cs: m }
+            super::sgemm::View {
+                data: a,
+                rs: 1,
+                cs: m,
+            }
         } else {
-            super::sgemm::View { data: a, rs: k, cs: 1 }
+            super::sgemm::View {
+                data: a,
+                rs: k,
+                cs: 1,
+            }
         };
         let bv = if tb {
-            super::sgemm::View { data: b, rs: 1, cs: k }
+            super::sgemm::View {
+                data: b,
+                rs: 1,
+                cs: k,
+            }
         } else {
-            super::sgemm::View { data: b, rs: n, cs: 1 }
+            super::sgemm::View {
+                data: b,
+                rs: n,
+                cs: 1,
+            }
         };
         super::sgemm::gemm(c, av, bv, m, n, k, s, accumulate);
         return;
     }
-    let (a_rs, a_cs) = if ta { (1isize, m as isize) } else { (k as isize, 1isize) };
-    let (b_rs, b_cs) = if tb { (1isize, k as isize) } else { (n as isize, 1isize) };
+    let (a_rs, a_cs) = if ta {
+        (1isize, m as isize)
+    } else {
+        (k as isize, 1isize)
+    };
+    let (b_rs, b_cs) = if tb {
+        (1isize, k as isize)
+    } else {
+        (n as isize, 1isize)
+    };
     let par = if m * n * k >= PARALLEL_MIN_FLOPS && rayon::current_num_threads() > 1 {
         gemm::Parallelism::Rayon(rayon::current_num_threads())
     } else {

@@ -60,7 +60,9 @@ impl<T: Float> Model<T> {
     /// Wraps an existing network (e.g. loaded from a checkpoint) with a fresh optimiser.
     pub fn from_network(net: Network<T>, train: TrainConfig) -> Result<Self> {
         if train.loss == Loss::CrossEntropy && net.output_width() < 2 {
-            return Err(NnError::Config("cross-entropy needs at least two outputs".into()));
+            return Err(NnError::Config(
+                "cross-entropy needs at least two outputs".into(),
+            ));
         }
         if !train.loss_scale.is_finite() {
             return Err(NnError::Config("loss_scale must be finite".into()));
@@ -110,7 +112,13 @@ impl<T: Float> Model<T> {
         let targets = targets.into();
         let width = self.net.output_width();
         let out = self.net.forward(x, true)?;
-        let loss = self.train.loss.evaluate(out, width, targets, self.train.loss_scale, &mut self.dloss)?;
+        let loss = self.train.loss.evaluate(
+            out,
+            width,
+            targets,
+            self.train.loss_scale,
+            &mut self.dloss,
+        )?;
         self.net.backward(&self.dloss)?;
         self.opt.step(self.net.params_mut())?;
         Ok(loss)
@@ -157,7 +165,7 @@ impl<T: Float> Model<T> {
         if batch_size == 0 {
             return Err(NnError::Config("batch_size must be positive".into()));
         }
-        if x.len() % wi != 0 {
+        if !x.len().is_multiple_of(wi) {
             return Err(NnError::Shape {
                 what: "inputs (rows x input width)",
                 expected: wi * (x.len() / wi),

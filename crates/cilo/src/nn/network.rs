@@ -67,14 +67,24 @@ impl<T: Float> Network<T> {
         let h = config.hidden;
         let act = config.hidden_activation();
         let linear = |params: &mut Vec<Param<T>>,
-                          rng: &mut ChaCha8Rng,
-                          name: &str,
-                          inp: usize,
-                          out: usize,
-                          act: Activation| {
+                      rng: &mut ChaCha8Rng,
+                      name: &str,
+                      inp: usize,
+                      out: usize,
+                      act: Activation| {
             let bound = 1.0 / (inp as f64).sqrt();
-            params.push(Param::uniform(format!("{name}.weight"), vec![out, inp], bound, rng));
-            params.push(Param::uniform(format!("{name}.bias"), vec![out], bound, rng));
+            params.push(Param::uniform(
+                format!("{name}.weight"),
+                vec![out, inp],
+                bound,
+                rng,
+            ));
+            params.push(Param::uniform(
+                format!("{name}.bias"),
+                vec![out],
+                bound,
+                rng,
+            ));
             let n = params.len();
             Op::Linear {
                 w: n - 2,
@@ -92,8 +102,14 @@ impl<T: Float> Network<T> {
                     params.push(Param::constant(format!("{name}.gamma"), vec![1], T::ZERO));
                     let gamma = params.len() - 1;
                     for (conv, out) in [("query_conv", r), ("key_conv", r), ("value_conv", h)] {
-                        let mut w = Param::uniform(format!("{name}.{conv}.weight"), vec![out, h, 1], bound, rng);
-                        let mut b = Param::uniform(format!("{name}.{conv}.bias"), vec![out], bound, rng);
+                        let mut w = Param::uniform(
+                            format!("{name}.{conv}.weight"),
+                            vec![out, h, 1],
+                            bound,
+                            rng,
+                        );
+                        let mut b =
+                            Param::uniform(format!("{name}.{conv}.bias"), vec![out], bound, rng);
                         if conv != "value_conv" {
                             w.trainable = false;
                             b.trainable = false;
@@ -118,7 +134,14 @@ impl<T: Float> Network<T> {
                 ops.push(attention(&mut params, &mut rng, "attention2"));
                 ops.push(linear(&mut params, &mut rng, "fc3", h, h, act));
                 ops.push(linear(&mut params, &mut rng, "fc4", h, h, act));
-                ops.push(linear(&mut params, &mut rng, "output", h, config.output, Activation::Identity));
+                ops.push(linear(
+                    &mut params,
+                    &mut rng,
+                    "output",
+                    h,
+                    config.output,
+                    Activation::Identity,
+                ));
             }
             Arch::Discriminator | Arch::NarrowDiscriminator => {
                 let p = config.dropout;
@@ -127,7 +150,14 @@ impl<T: Float> Network<T> {
                 ops.push(Op::Dropout { p });
                 ops.push(linear(&mut params, &mut rng, "fc2", h, h, act));
                 ops.push(Op::Dropout { p });
-                ops.push(linear(&mut params, &mut rng, "output", h, config.output, Activation::Identity));
+                ops.push(linear(
+                    &mut params,
+                    &mut rng,
+                    "output",
+                    h,
+                    config.output,
+                    Activation::Identity,
+                ));
             }
         }
         let n_ops = ops.len();
@@ -184,7 +214,7 @@ impl<T: Float> Network<T> {
 
     fn check_input(&self, x: &[T]) -> Result<usize> {
         let w = self.config.input;
-        if x.is_empty() || x.len() % w != 0 {
+        if x.is_empty() || !x.len().is_multiple_of(w) {
             return Err(NnError::Shape {
                 what: "inputs (rows x input width)",
                 expected: w * (x.len() / w).max(1),
@@ -214,9 +244,22 @@ impl<T: Float> Network<T> {
                 y.resize(batch * out_w, T::ZERO);
             }
             match op {
-                Op::Linear { w, b, inp, out, act } => {
-                    linear_forward(xin, &self.params[w].value, &self.params[b].value, y, batch, inp, out, act)
-                }
+                Op::Linear {
+                    w,
+                    b,
+                    inp,
+                    out,
+                    act,
+                } => linear_forward(
+                    xin,
+                    &self.params[w].value,
+                    &self.params[b].value,
+                    y,
+                    batch,
+                    inp,
+                    out,
+                    act,
+                ),
                 Op::Attention { ix, dim } => {
                     attention_forward(xin, y, &mut self.aux[i], &self.params, ix, batch, dim)
                 }
@@ -254,7 +297,11 @@ impl<T: Float> Network<T> {
                 got: dout.len(),
             });
         }
-        let max_w = self.config.input.max(self.config.hidden).max(self.config.output);
+        let max_w = self
+            .config
+            .input
+            .max(self.config.hidden)
+            .max(self.config.output);
         if self.grad_a.len() < batch * max_w {
             self.grad_a.resize(batch * max_w, T::ZERO);
             self.grad_b.resize(batch * max_w, T::ZERO);
@@ -274,13 +321,27 @@ impl<T: Float> Network<T> {
             let x = &self.acts[i];
             let y = &self.acts[i + 1];
             match self.ops[i] {
-                Op::Linear { w, b, inp, out, act } => {
+                Op::Linear {
+                    w,
+                    b,
+                    inp,
+                    out,
+                    act,
+                } => {
                     let (pw, pb) = two_mut(&mut self.params, w, b);
-                    let dx = if need_dx { Some(&mut next[..batch * inp]) } else { None };
+                    let dx = if need_dx {
+                        Some(&mut next[..batch * inp])
+                    } else {
+                        None
+                    };
                     linear_backward(x, y, &mut cur, pw, pb, dx, batch, inp, out, act);
                 }
                 Op::Attention { ix, dim } => {
-                    let dx = if need_dx { Some(&mut next[..batch * dim]) } else { None };
+                    let dx = if need_dx {
+                        Some(&mut next[..batch * dim])
+                    } else {
+                        None
+                    };
                     attention_backward(x, &self.aux[i], &cur, dx, &mut self.params, ix, batch, dim);
                 }
                 Op::Dropout { p } => {

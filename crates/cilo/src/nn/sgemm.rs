@@ -42,22 +42,33 @@ fn pack_b(b: View, pc: usize, kc: usize, n: usize, out: &mut Vec<f32>) {
     let panels = n.div_ceil(NR);
     out.clear();
     out.resize(panels * kc * NR, 0.0);
-    out.par_chunks_mut(kc * NR).enumerate().for_each(|(jp, dst)| {
-        let j0 = jp * NR;
-        let nr = NR.min(n - j0);
-        if b.cs == 1 {
-            for p in 0..kc {
-                let row = (pc + p) * b.rs + j0;
-                dst[p * NR..p * NR + nr].copy_from_slice(&b.data[row..row + nr]);
-            }
-        } else {
-            for j in 0..nr {
+    out.par_chunks_mut(kc * NR)
+        .enumerate()
+        .for_each(|(jp, dst)| {
+            let j0 = jp * NR;
+            let nr = NR.min(n - j0);
+            if b.cs == 1 {
                 for p in 0..kc {
-                    dst[p * NR + j] = b.at(pc + p, j0 + j);
+                    let row = (pc + p) * b.rs + j0;
+                    dst[p * NR..p * NR + nr].copy_from_slice(&b.data[row..row + nr]);
+                }
+            } else if b.rs == 1 {
+                // B stored transposed (a weight matrix `n x k`): row j is contiguous along p.
+                for j in 0..nr {
+                    let start = (j0 + j) * b.cs + pc;
+                    let src = &b.data[start..start + kc];
+                    for (d, v) in dst.chunks_exact_mut(NR).zip(src) {
+                        d[j] = *v;
+                    }
+                }
+            } else {
+                for j in 0..nr {
+                    for p in 0..kc {
+                        dst[p * NR + j] = b.at(pc + p, j0 + j);
+                    }
                 }
             }
-        }
-    });
+        });
 }
 
 fn pack_a(a: View, i0: usize, mc: usize, pc: usize, kc: usize, out: &mut [f32]) {
@@ -83,7 +94,11 @@ fn pack_a(a: View, i0: usize, mc: usize, pc: usize, kc: usize, out: &mut [f32]) 
             for p in 0..kc {
                 let src = (pc + p) * a.cs;
                 for r in 0..MR {
-                    dst[p * MR + r] = if r < mr { a.data[(r0 + r) * a.rs + src] } else { 0.0 };
+                    dst[p * MR + r] = if r < mr {
+                        a.data[(r0 + r) * a.rs + src]
+                    } else {
+                        0.0
+                    };
                 }
             }
         }
@@ -97,7 +112,17 @@ fn pack_a(a: View, i0: usize, mc: usize, pc: usize, kc: usize, out: &mut [f32]) 
 /// `mr x nr` block with row stride `ldc` (`mr <= MR`, `nr <= NR`).
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn kernel(kc: usize, pa: *const f32, pb: *const f32, c: *mut f32, ldc: usize, mr: usize, nr: usize, scale: f32, load_c: bool) {
+unsafe fn kernel(
+    kc: usize,
+    pa: *const f32,
+    pb: *const f32,
+    c: *mut f32,
+    ldc: usize,
+    mr: usize,
+    nr: usize,
+    scale: f32,
+    load_c: bool,
+) {
     let mut acc = [[_mm512_setzero_ps(); 2]; MR];
     let mut pa = pa;
     let mut pb = pb;
@@ -127,8 +152,18 @@ unsafe fn kernel(kc: usize, pa: *const f32, pb: *const f32, c: *mut f32, ldc: us
         pb = pb.add(NR);
     }
     let s = _mm512_set1_ps(scale);
-    let m0: __mmask16 = if nr >= 16 { 0xffff } else { ((1u32 << nr) - 1) as __mmask16 };
-    let m1: __mmask16 = if nr >= 32 { 0xffff } else if nr > 16 { ((1u32 << (nr - 16)) - 1) as __mmask16 } else { 0 };
+    let m0: __mmask16 = if nr >= 16 {
+        0xffff
+    } else {
+        ((1u32 << nr) - 1) as __mmask16
+    };
+    let m1: __mmask16 = if nr >= 32 {
+        0xffff
+    } else if nr > 16 {
+        ((1u32 << (nr - 16)) - 1) as __mmask16
+    } else {
+        0
+    };
     for (r, accr) in acc.iter().enumerate().take(mr) {
         let cp = c.add(r * ldc);
         let mut v0 = _mm512_mul_ps(accr[0], s);
@@ -164,7 +199,11 @@ unsafe fn dot_rows(a: &[f32], b: &[f32], k: usize, m: usize, j: usize, out: &mut
             p += 64;
         }
         while p + 16 <= k {
-            s0 = _mm512_fmadd_ps(_mm512_loadu_ps(arow.as_ptr().add(p)), _mm512_loadu_ps(brow.as_ptr().add(p)), s0);
+            s0 = _mm512_fmadd_ps(
+                _mm512_loadu_ps(arow.as_ptr().add(p)),
+                _mm512_loadu_ps(brow.as_ptr().add(p)),
+                s0,
+            );
             p += 16;
         }
         if p < k {
@@ -181,7 +220,17 @@ unsafe fn dot_rows(a: &[f32], b: &[f32], k: usize, m: usize, j: usize, out: &mut
 }
 
 /// `c = scale * a * bt^T (+ c)` for small `m`: `a` is `m x k`, `bt` is `n x k`, both row-major.
-pub fn small_m_abt(c: &mut [f32], a: &[f32], bt: &[f32], m: usize, n: usize, k: usize, scale: f32, accumulate: bool) {
+#[allow(clippy::too_many_arguments)]
+pub fn small_m_abt(
+    c: &mut [f32],
+    a: &[f32],
+    bt: &[f32],
+    m: usize,
+    n: usize,
+    k: usize,
+    scale: f32,
+    accumulate: bool,
+) {
     assert!(available() && m <= 16 && a.len() >= m * k && bt.len() >= n * k && c.len() >= m * n);
     let body = |j: usize, tmp: &mut [f32; 16]| {
         // SAFETY: AVX-512F checked above; indices are within the asserted lengths.
@@ -214,7 +263,16 @@ pub fn small_m_abt(c: &mut [f32], a: &[f32], bt: &[f32], m: usize, n: usize, k: 
 /// `C (m x n, row-major, contiguous) = scale * A * B (+ C)` for strided `A` (`m x k`) and
 /// `B` (`k x n`).
 #[allow(clippy::too_many_arguments)]
-pub fn gemm(c: &mut [f32], a: View, b: View, m: usize, n: usize, k: usize, scale: f32, accumulate: bool) {
+pub fn gemm(
+    c: &mut [f32],
+    a: View,
+    b: View,
+    m: usize,
+    n: usize,
+    k: usize,
+    scale: f32,
+    accumulate: bool,
+) {
     assert!(available() && c.len() >= m * n);
     if m == 0 || n == 0 {
         return;
@@ -255,7 +313,10 @@ pub fn gemm(c: &mut [f32], a: View, b: View, m: usize, n: usize, k: usize, scale
         };
         let blocks = m.div_ceil(MC);
         if blocks > 1 && rayon::current_num_threads() > 1 && m * n * kc >= 1 << 18 {
-            c[..m * n].par_chunks_mut(MC * n).enumerate().for_each_init(Vec::new, |ap, x| task(x, ap));
+            c[..m * n]
+                .par_chunks_mut(MC * n)
+                .enumerate()
+                .for_each_init(Vec::new, |ap, x| task(x, ap));
         } else {
             let mut ap = Vec::new();
             for x in c[..m * n].chunks_mut(MC * n).enumerate() {

@@ -2,8 +2,10 @@
 
 pub mod bench;
 pub mod envs;
+pub mod eval;
 pub mod replay;
 pub mod signature;
+pub mod train;
 
 use anyhow::Context;
 

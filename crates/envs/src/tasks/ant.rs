@@ -16,7 +16,10 @@ pub(crate) const DEFS: &[ParamDef] = &[
     def("healthy_z_range", Value::Range(0.2, 1.0)),
     def("contact_force_range", Value::Range(-1.0, 1.0)),
     def("reset_noise_scale", Value::F64(0.1)),
-    def("exclude_current_positions_from_observation", Value::Bool(true)),
+    def(
+        "exclude_current_positions_from_observation",
+        Value::Bool(true),
+    ),
     def("include_cfrc_ext_in_observation", Value::Bool(true)),
 ];
 

@@ -11,7 +11,10 @@ pub(crate) const DEFS: &[ParamDef] = &[
     def("forward_reward_weight", Value::F64(1.0)),
     def("ctrl_cost_weight", Value::F64(0.1)),
     def("reset_noise_scale", Value::F64(0.1)),
-    def("exclude_current_positions_from_observation", Value::Bool(true)),
+    def(
+        "exclude_current_positions_from_observation",
+        Value::Bool(true),
+    ),
 ];
 
 /// The HalfCheetah task: never terminates.

@@ -16,7 +16,10 @@ pub(crate) const DEFS: &[ParamDef] = &[
     def("healthy_z_range", Value::Range(0.7, f64::INFINITY)),
     def("healthy_angle_range", Value::Range(-0.2, 0.2)),
     def("reset_noise_scale", Value::F64(5e-3)),
-    def("exclude_current_positions_from_observation", Value::Bool(true)),
+    def(
+        "exclude_current_positions_from_observation",
+        Value::Bool(true),
+    ),
 ];
 
 /// The Hopper task.

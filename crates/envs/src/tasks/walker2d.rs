@@ -15,7 +15,10 @@ pub(crate) const DEFS: &[ParamDef] = &[
     def("healthy_z_range", Value::Range(0.8, 2.0)),
     def("healthy_angle_range", Value::Range(-1.0, 1.0)),
     def("reset_noise_scale", Value::F64(5e-3)),
-    def("exclude_current_positions_from_observation", Value::Bool(true)),
+    def(
+        "exclude_current_positions_from_observation",
+        Value::Bool(true),
+    ),
 ];
 
 /// The Walker2d task.

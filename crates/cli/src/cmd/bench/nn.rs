@@ -103,7 +103,10 @@ fn bench(args: &Args) -> anyhow::Result<()> {
     let (sd, ad, b) = (11, 3, 1024);
     // (a) M for Hopper: input concat(s, s') = 22, output 3.
     let train = TrainConfig::new(Loss::L1, 1e-3).authors();
-    let mut m: Model<f32> = Model::new(NetConfig::inverse_dynamics(sd, ad).with_seed(1), train.clone())?;
+    let mut m: Model<f32> = Model::new(
+        NetConfig::inverse_dynamics(sd, ad).with_seed(1),
+        train.clone(),
+    )?;
     let xm = data(b * 2 * sd, 1);
     let y = data(b * ad, 2);
     rep.case("m_train_b1024", time_train(&mut m, &xm, &y, reps)?, &[]);
@@ -162,20 +165,30 @@ fn bench(args: &Args) -> anyhow::Result<()> {
         rep.case(
             "d_train_b4_halfcheetah_k4",
             median(t),
-            &[("vmhwm_mb", hwm.into()), ("d_state", args.d_state.clone().into())],
+            &[
+                ("vmhwm_mb", hwm.into()),
+                ("d_state", args.d_state.clone().into()),
+            ],
         );
     }
     if !args.json {
-        println!("peak resident memory (VmHWM): {:.1} MB", vmhwm_mb().unwrap_or(f64::NAN));
+        println!(
+            "peak resident memory (VmHWM): {:.1} MB",
+            vmhwm_mb().unwrap_or(f64::NAN)
+        );
     }
     Ok(())
 }
 
 /// Runs `cilo bench nn`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build()?;
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()?;
     pool.install(|| bench(&args))
 }

@@ -1,0 +1,137 @@
+//! One CILO iteration: the six steps of SPEC.md, in order. The baselines and ablations are the
+//! same loop with steps switched off (`Method`):
+//!
+//! | method        | M (1, 2) | exploration (3) | D (5) | I_s grows by (6) |
+//! |---------------|----------|-----------------|-------|------------------|
+//! | `cilo`        | yes      | yes             | yes   | D's verdict      |
+//! | `cilo-greedy` | yes      | no              | yes   | D's verdict      |
+//! | `cilo-no-d`   | yes      | yes             | no    | every episode    |
+//! | `bco`         | yes      | no              | no    | every episode    |
+//! | `bc`          | no: pi clones the expert's actions, nothing grows         |
+
+use std::time::Instant;
+
+use super::rollout::rollout;
+use super::steps::{self, mean_std, performance};
+use super::trainer::{rng_for, Trainer};
+use super::TrainError;
+use crate::config::Method;
+use crate::run::metrics_log::IterationMetrics;
+
+/// Purposes of the per-iteration random streams.
+const RNG_M: u64 = 1;
+const RNG_PI: u64 = 2;
+const RNG_D: u64 = 3;
+const RNG_DROPOUT: u64 = 4;
+
+impl Trainer {
+    /// Runs iteration `self.progress.iteration` and returns its figures.
+    pub fn iterate(&mut self) -> Result<IterationMetrics, TrainError> {
+        let cfg = self.cfg.clone();
+        let it = self.progress.iteration;
+        let (seed, method) = (cfg.seed, cfg.method);
+        let mut row = IterationMetrics {
+            iteration: it,
+            ..Default::default()
+        };
+        if let Some(d) = self.nets.d.as_mut() {
+            d.network_mut().reseed_dropout(rng_seed(seed, it, RNG_DROPOUT));
+        }
+
+        // 1. Train M on I_pre.train + I_s.train; sigma is its per-dimension error on the
+        //    validation data (I_pre.val + I_s.val).
+        let clock = Instant::now();
+        let mut sigma = None;
+        if let Some(m) = self.nets.m.as_mut() {
+            let mut train = self.pool.train.clone();
+            train.extend(&self.agent.train);
+            let mut rng = rng_for(seed, it, RNG_M);
+            row.m_train_loss = steps::train_inverse_model(m, &train, &self.norm, cfg.m.batch, &mut rng)?;
+            let mut val = self.pool.val.clone();
+            val.extend(&self.agent.val);
+            let (per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;
+            row.m_val_error = mae;
+            row.sigma = per_dim.iter().sum::<f64>() / per_dim.len() as f64;
+            sigma = Some(per_dim);
+        }
+        row.secs_m = clock.elapsed().as_secs_f64();
+
+        // 2. Label the expert's transitions with M (BC reads the expert's own actions instead).
+        let clock = Instant::now();
+        let labels = match self.nets.m.as_mut() {
+            Some(m) => steps::label_expert(m, &self.expert, &self.norm)?,
+            None => self.expert.actions.clone(),
+        };
+
+        // 3. Train pi on the labels, exploring with Normal(label, sigma) until the greedy tail.
+        let greedy_from = ((1.0 - cfg.pi.greedy_fraction) * cfg.iterations as f64).ceil() as usize;
+        let explores = matches!(method, Method::Cilo | Method::CiloNoD) && it < greedy_from;
+        let mut rng = rng_for(seed, it, RNG_PI);
+        row.pi_loss = steps::train_policy(
+            &mut self.nets.pi,
+            &self.expert.states,
+            &labels,
+            sigma.as_deref().filter(|_| explores),
+            (&self.bounds.0, &self.bounds.1),
+            &self.norm,
+            &cfg,
+            &mut rng,
+        )?;
+        row.secs_pi = clock.elapsed().as_secs_f64();
+
+        // 4. Roll pi out deterministically for N episodes; their returns give AER and P.
+        let clock = Instant::now();
+        let uses_d = self.nets.d.is_some();
+        let (pi, norm) = (&mut self.nets.pi, &self.norm);
+        let episodes = rollout(
+            &mut self.venv,
+            cfg.rollout_episodes,
+            rng_seed(seed, it, 0),
+            |obs, _rows| {
+                let x = norm.apply_f64(obs);
+                let out = pi.predict(&x).map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))?;
+                Ok(out.iter().map(|&v| f64::from(v)).collect())
+            },
+            uses_d.then_some(cfg.d.depth),
+        )?;
+        let returns: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
+        let ps: Vec<f64> =
+            returns.iter().map(|&r| performance(r, self.refs.expert, self.refs.random)).collect();
+        (row.aer_mean, row.aer_std) = mean_std(&returns);
+        (row.p_mean, row.p_std) = mean_std(&ps);
+        row.env_steps = self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
+        row.secs_rollout = clock.elapsed().as_secs_f64();
+
+        // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).
+        let clock = Instant::now();
+        let verdict = match self.nets.d.as_mut() {
+            Some(d) => {
+                let mut rng = rng_for(seed, it, RNG_D);
+                let report =
+                    steps::train_discriminator(d, &episodes, &self.expert_signatures, cfg.d.batch, &mut rng)?;
+                row.d_accuracy = report.accuracy;
+                row.fooled = report.expert_prob.iter().filter(|&&p| p > 0.5).count();
+                Some(report.expert_prob)
+            }
+            None => None,
+        };
+        row.secs_d = clock.elapsed().as_secs_f64();
+
+        // 6. Grow I_s with the admitted episodes' transitions (the actions pi really took).
+        if method != Method::Bc {
+            let admit = steps::admitted(&cfg, it, verdict.as_deref());
+            for (episode, _) in episodes.iter().zip(&admit).filter(|(_, &a)| a) {
+                steps::grow(&mut self.agent.train, &mut self.agent.val, episode, cfg.admission.train_fraction);
+                row.admitted += 1;
+            }
+        }
+        row.is_size = self.agent.train.len() + self.agent.val.len();
+        Ok(row)
+    }
+}
+
+/// A seed for iteration `it`'s stream `purpose` (env resets, dropout masks).
+fn rng_seed(seed: u64, it: usize, purpose: u64) -> u64 {
+    use rand::RngCore;
+    rng_for(seed, it, purpose + 16).next_u64()
+}

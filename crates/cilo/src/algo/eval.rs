@@ -1,0 +1,94 @@
+//! `cilo eval`: a trained policy's P and AER over fresh episodes.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::rollout::{rollout, RolloutError};
+use super::state;
+use super::steps::{mean_std, performance};
+use super::trainer::{build_nets, files, references, References};
+use super::TrainError;
+use crate::config::Config;
+use crate::data::Dataset;
+use envs::VecEnv;
+
+/// What `cilo eval` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    /// The checkpoint evaluated (`best` or `last`).
+    pub checkpoint: String,
+    /// The iteration it was saved at (iterations completed).
+    pub iteration: usize,
+    /// Episodes rolled out.
+    pub episodes: usize,
+    /// Mean P.
+    pub p_mean: f64,
+    /// Standard deviation of P.
+    pub p_std: f64,
+    /// Average episodic return.
+    pub aer_mean: f64,
+    /// Standard deviation of the returns.
+    pub aer_std: f64,
+    /// Mean P of the ten best episodes (as the authors report).
+    pub p_top10_mean: f64,
+    /// Standard deviation of P over the ten best episodes.
+    pub p_top10_std: f64,
+    /// AER of the ten best episodes.
+    pub aer_top10_mean: f64,
+    /// The references used.
+    pub references: References,
+}
+
+/// Evaluates the `which` checkpoint (`best` or `last`) of the run in `dir` on `episodes` fresh
+/// episodes (seeds disjoint from training's), on `threads` threads.
+pub fn evaluate(dir: &Path, which: &str, episodes: usize, threads: usize) -> Result<Evaluation, TrainError> {
+    let cfg_path = dir.join(files::CONFIG);
+    let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
+    let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
+    let expert = Dataset::read(&dir.join(files::EXPERT))?;
+    let random = Dataset::read(&dir.join(files::RANDOM))?;
+    let refs = references(&expert, &random)?;
+    let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
+    let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
+        TrainError::Corrupt(format!("{}: no checkpoint (has the run finished an iteration?)", ckpt_dir.display()))
+    })?;
+    let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
+    let (d, a) = (venv.obs_dim(), venv.action_dim());
+    let sig_len = pathsig::sig_length(d, cfg.d.depth).map_err(TrainError::Signature)?;
+    let mut nets = build_nets(&cfg, d, a, sig_len)?;
+    let (_, norm, progress) = state::load(&ckpt, &mut nets, d, a)?;
+    let pi = &mut nets.pi;
+    let eps = rollout(
+        &mut venv,
+        episodes,
+        cfg.seed.wrapping_add(1 << 40),
+        |obs, _| {
+            let out = pi
+                .predict(&norm.apply_f64(obs))
+                .map_err(|e| RolloutError::Policy(e.to_string()))?;
+            Ok(out.iter().map(|&v| f64::from(v)).collect())
+        },
+        None,
+    )?;
+    let mut returns: Vec<f64> = eps.iter().map(|e| e.ret).collect();
+    let p = |r: &[f64]| -> Vec<f64> { r.iter().map(|&x| performance(x, refs.expert, refs.random)).collect() };
+    let (p_mean, p_std) = mean_std(&p(&returns));
+    let (aer_mean, aer_std) = mean_std(&returns);
+    returns.sort_by(|x, y| y.total_cmp(x));
+    let top = &returns[..returns.len().min(10)];
+    let (p_top10_mean, p_top10_std) = mean_std(&p(top));
+    Ok(Evaluation {
+        checkpoint: which.to_string(),
+        iteration: progress.iteration,
+        episodes,
+        p_mean,
+        p_std,
+        aer_mean,
+        aer_std,
+        p_top10_mean,
+        p_top10_std,
+        aer_top10_mean: mean_std(top).0,
+        references: refs,
+    })
+}

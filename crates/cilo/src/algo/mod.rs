@@ -1,0 +1,68 @@
+//! CILO and its baselines: the six steps (`cilo.rs`), the pieces they call (`steps.rs`),
+//! rollouts, the run that drives the iterations, checkpoints and evaluation.
+
+pub mod cilo;
+pub mod eval;
+pub mod rollout;
+pub mod state;
+pub mod steps;
+pub mod trainer;
+pub mod transitions;
+
+pub use eval::{evaluate, Evaluation};
+pub use trainer::{References, Trainer};
+
+use std::path::Path;
+
+/// Errors of training and evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The run directory is already in use.
+    #[error("{0} already exists and is not empty; use --resume to continue that run, or pick another --out")]
+    RunExists(String),
+    /// A file of the run could not be read or written.
+    #[error("{path}: {message}")]
+    File {
+        /// The file or directory.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A file of the run holds something it should not.
+    #[error("{0}")]
+    Corrupt(String),
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// A dataset is invalid.
+    #[error(transparent)]
+    Data(#[from] crate::data::DataError),
+    /// The environment failed.
+    #[error(transparent)]
+    Env(#[from] envs::EnvError),
+    /// A network failed.
+    #[error("network: {0}")]
+    Nn(#[from] crate::nn::NnError),
+    /// A checkpoint could not be written or read.
+    #[error(transparent)]
+    Checkpoint(#[from] state::CheckpointError),
+    /// A rollout failed.
+    #[error("rollout: {0}")]
+    Rollout(#[from] rollout::RolloutError),
+    /// A signature could not be computed.
+    #[error("signature: {0}")]
+    Signature(pathsig::SigError),
+    /// The plot could not be drawn.
+    #[error("plot: {0}")]
+    Plot(String),
+}
+
+impl TrainError {
+    /// A file error at `path`.
+    pub fn file(path: &Path, e: impl std::fmt::Display) -> TrainError {
+        TrainError::File {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+}

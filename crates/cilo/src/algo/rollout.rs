@@ -1,0 +1,142 @@
+//! Rolling a policy out in the vectorised environment: whole episodes, with their signatures
+//! computed on the worker threads as each episode finishes.
+
+use std::sync::Mutex;
+
+use envs::{EnvError, VecEnv};
+
+/// One finished episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// The visited states, `(len + 1, d)`: the initial observation, then one per step.
+    pub states: Vec<f64>,
+    /// The actions taken (after clipping to the bounds), `(len, |a|)`.
+    pub actions: Vec<f64>,
+    /// The undiscounted return.
+    pub ret: f64,
+    /// The number of steps.
+    pub len: usize,
+    /// Whether it ended by termination (not the time limit).
+    pub terminated: bool,
+    /// The signature of `states` at the requested depth (empty when none was asked for).
+    pub signature: Vec<f32>,
+}
+
+/// Runs `episodes` episodes with `policy` on `venv` (reset with `seed`), copy `i` running
+/// episodes `i, i + N, ...`. `policy` maps observation rows `(rows, d)` to action rows; actions
+/// are clipped to the action space. With `signature_depth`, each episode's state signature is
+/// computed on rayon's pool as soon as the episode ends. Episodes are returned in order.
+pub fn rollout<P>(
+    venv: &mut VecEnv,
+    episodes: usize,
+    seed: u64,
+    mut policy: P,
+    signature_depth: Option<usize>,
+) -> Result<Vec<Episode>, RolloutError>
+where
+    P: FnMut(&[f64], usize) -> Result<Vec<f64>, RolloutError>,
+{
+    let n = venv.num_envs();
+    let (d, a) = (venv.obs_dim(), venv.action_dim());
+    let (low, high) = {
+        let s = venv.action_space();
+        (s.low.clone(), s.high.clone())
+    };
+    let results: Mutex<Vec<Option<Episode>>> = Mutex::new(vec![None; episodes]);
+    let sig_error: Mutex<Option<pathsig::SigError>> = Mutex::new(None);
+    rayon::in_place_scope(|scope| -> Result<(), RolloutError> {
+        let mut obs = venv.reset(Some(seed)).to_vec();
+        // Which episode each copy is running (None: finished its share).
+        let mut current: Vec<Option<usize>> = (0..n).map(|i| (i < episodes).then_some(i)).collect();
+        let mut next_episode = n.min(episodes);
+        let mut paths: Vec<Vec<f64>> = (0..n).map(|i| obs[i * d..(i + 1) * d].to_vec()).collect();
+        let mut acts: Vec<Vec<f64>> = vec![Vec::new(); n];
+        let mut rets = vec![0.0; n];
+        let mut actions = vec![0.0; n * a];
+        while current.iter().any(Option::is_some) {
+            let active: Vec<usize> = (0..n).filter(|&i| current[i].is_some()).collect();
+            let mut rows = Vec::with_capacity(active.len() * d);
+            for &i in &active {
+                rows.extend_from_slice(&obs[i * d..(i + 1) * d]);
+            }
+            let out = policy(&rows, active.len())?;
+            if out.len() != active.len() * a {
+                return Err(RolloutError::Policy(format!(
+                    "the policy returned {} values for {} rows of {a} actions",
+                    out.len(),
+                    active.len()
+                )));
+            }
+            actions.fill(0.0);
+            for (k, &i) in active.iter().enumerate() {
+                for j in 0..a {
+                    actions[i * a + j] = out[k * a + j].clamp(low[j], high[j]);
+                }
+            }
+            let step = venv.step(&actions)?;
+            obs.copy_from_slice(&step.obs);
+            for &i in &active {
+                acts[i].extend_from_slice(&actions[i * a..(i + 1) * a]);
+                rets[i] += step.rewards[i];
+                let done = step.terminated[i] || step.truncated[i];
+                let last = if done {
+                    &step.final_obs[i * d..(i + 1) * d]
+                } else {
+                    &step.obs[i * d..(i + 1) * d]
+                };
+                paths[i].extend_from_slice(last);
+                if !done {
+                    continue;
+                }
+                let episode = Episode {
+                    len: acts[i].len() / a,
+                    states: std::mem::replace(&mut paths[i], step.obs[i * d..(i + 1) * d].to_vec()),
+                    actions: std::mem::take(&mut acts[i]),
+                    ret: std::mem::replace(&mut rets[i], 0.0),
+                    terminated: step.terminated[i],
+                    signature: Vec::new(),
+                };
+                let index = current[i].expect("active copies run an episode");
+                current[i] = (next_episode < episodes).then_some(next_episode);
+                if current[i].is_some() {
+                    next_episode += 1;
+                }
+                let (results, sig_error) = (&results, &sig_error);
+                scope.spawn(move |_| {
+                    let mut episode = episode;
+                    if let Some(depth) = signature_depth {
+                        match pathsig::signature(&episode.states, d, depth) {
+                            Ok(s) => episode.signature = s.into_iter().map(|x| x as f32).collect(),
+                            Err(e) => *sig_error.lock().unwrap() = Some(e),
+                        }
+                    }
+                    results.lock().unwrap()[index] = Some(episode);
+                });
+            }
+        }
+        Ok(())
+    })?;
+    if let Some(e) = sig_error.into_inner().unwrap() {
+        return Err(RolloutError::Signature(e));
+    }
+    Ok(results
+        .into_inner()
+        .unwrap()
+        .into_iter()
+        .map(|e| e.expect("every episode finished"))
+        .collect())
+}
+
+/// Errors of a rollout.
+#[derive(Debug, thiserror::Error)]
+pub enum RolloutError {
+    /// The environment refused a step.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// The policy failed or returned the wrong shape.
+    #[error("policy: {0}")]
+    Policy(String),
+    /// A signature could not be computed.
+    #[error("signature of an episode: {0}")]
+    Signature(pathsig::SigError),
+}

@@ -1,0 +1,214 @@
+//! Everything a run carries from one iteration to the next, and its checkpoints on disk.
+//!
+//! A checkpoint is a directory: `m.safetensors`, `pi.safetensors`, `d.safetensors` (PyTorch's
+//! parameter names), `m.adam.safetensors` (and pi's, D's: Adam's step count and moments),
+//! `is.npz` (the agent transitions `I_s`), `normaliser.npz` and `state.json`. It is written to a
+//! temporary directory, then renamed into place, so a kill at any moment leaves either the old
+//! checkpoint or the new one.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::transitions::{Normaliser, Transitions};
+use crate::io::{read_npz, write_npz, NpyArray};
+use crate::nn::{checkpoint, Model};
+
+/// The three networks.
+pub struct Nets {
+    /// Inverse dynamics model (absent for BC).
+    pub m: Option<Model<f32>>,
+    /// Policy.
+    pub pi: Model<f32>,
+    /// Discriminator (absent for methods without one).
+    pub d: Option<Model<f32>>,
+}
+
+/// Counters of a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Best mean P so far, and the iteration that reached it.
+    pub best_p: Option<(f64, usize)>,
+    /// Environment steps so far (random pool included).
+    pub env_steps: u64,
+}
+
+/// The growing agent data `I_s`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentData {
+    /// Training split.
+    pub train: Transitions,
+    /// Validation split.
+    pub val: Transitions,
+}
+
+/// Errors while saving or loading a checkpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// A file of the checkpoint could not be read or written.
+    #[error("checkpoint {dir}: {message}")]
+    Files {
+        /// The checkpoint directory.
+        dir: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+fn fail(dir: &Path, message: impl std::fmt::Display) -> CheckpointError {
+    CheckpointError::Files {
+        dir: dir.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
+/// Writes a checkpoint to `dir` (replacing any there) atomically.
+pub fn save(
+    dir: &Path,
+    nets: &Nets,
+    data: &AgentData,
+    norm: &Normaliser,
+    progress: &Progress,
+) -> Result<(), CheckpointError> {
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = parent.join(format!(".{name}.tmp"));
+    let old = parent.join(format!(".{name}.old"));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| fail(&tmp, e))?;
+    let models = [("m", nets.m.as_ref()), ("pi", Some(&nets.pi)), ("d", nets.d.as_ref())];
+    for (key, model) in models {
+        if let Some(model) = model {
+            checkpoint::save(model.network(), &tmp.join(format!("{key}.safetensors")))
+                .map_err(|e| fail(&tmp, e))?;
+            checkpoint::save_optimizer(model.optimizer(), &tmp.join(format!("{key}.adam.safetensors")))
+                .map_err(|e| fail(&tmp, e))?;
+        }
+    }
+    let t = |x: &Transitions, rows_of: usize, w: usize| {
+        NpyArray::from_f32(vec![rows_of, w], x.states.clone())
+    };
+    let (tr, va) = (&data.train, &data.val);
+    let arrays = [
+        ("train_states", t(tr, tr.len(), tr.obs_dim)),
+        ("train_actions", NpyArray::from_f32(vec![tr.len(), tr.act_dim], tr.actions.clone())),
+        ("train_next_states", NpyArray::from_f32(vec![tr.len(), tr.obs_dim], tr.next_states.clone())),
+        ("val_states", t(va, va.len(), va.obs_dim)),
+        ("val_actions", NpyArray::from_f32(vec![va.len(), va.act_dim], va.actions.clone())),
+        ("val_next_states", NpyArray::from_f32(vec![va.len(), va.obs_dim], va.next_states.clone())),
+    ];
+    let refs: Vec<(&str, &NpyArray)> = arrays.iter().map(|(k, a)| (*k, a)).collect();
+    write_npz(&tmp.join("is.npz"), &refs).map_err(|e| fail(&tmp, e))?;
+    let d = norm.mean.len();
+    let mean = NpyArray::from_f32(vec![d], norm.mean.clone());
+    let std = NpyArray::from_f32(vec![d], norm.std.clone());
+    write_npz(&tmp.join("normaliser.npz"), &[("mean", &mean), ("std", &std)])
+        .map_err(|e| fail(&tmp, e))?;
+    let json = serde_json::to_string_pretty(progress).map_err(|e| fail(&tmp, e))?;
+    std::fs::write(tmp.join("state.json"), json).map_err(|e| fail(&tmp, e))?;
+    // Swap: dir -> .old, tmp -> dir, drop .old. A crash in between leaves .old, which
+    // `resolve` falls back to.
+    let _ = std::fs::remove_dir_all(&old);
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(|e| fail(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| fail(dir, e))?;
+    let _ = std::fs::remove_dir_all(&old);
+    sync_dir(parent);
+    Ok(())
+}
+
+fn sync_dir(dir: &Path) {
+    if let Ok(f) = std::fs::File::open(dir) {
+        let _ = f.sync_all();
+    }
+}
+
+/// The checkpoint directory to read for `dir`: itself, or the previous one if a save was
+/// interrupted between its two renames.
+pub fn resolve(dir: &Path) -> Option<PathBuf> {
+    if dir.join("state.json").exists() {
+        return Some(dir.to_path_buf());
+    }
+    let parent = dir.parent()?;
+    let name = dir.file_name()?.to_string_lossy().into_owned();
+    let old = parent.join(format!(".{name}.old"));
+    old.join("state.json").exists().then_some(old)
+}
+
+/// Loads the checkpoint in `dir` into `nets` (whose architectures must match) and returns the
+/// agent data, the normaliser and the counters.
+pub fn load(
+    dir: &Path,
+    nets: &mut Nets,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(AgentData, Normaliser, Progress), CheckpointError> {
+    let models = [("m", nets.m.as_mut()), ("pi", Some(&mut nets.pi)), ("d", nets.d.as_mut())];
+    for (key, model) in models {
+        if let Some(model) = model {
+            checkpoint::load_into(model.network_mut(), &dir.join(format!("{key}.safetensors")))
+                .map_err(|e| fail(dir, e))?;
+            checkpoint::load_optimizer(
+                model.optimizer_mut(),
+                &dir.join(format!("{key}.adam.safetensors")),
+            )
+            .map_err(|e| fail(dir, e))?;
+        }
+    }
+    let arrays = read_npz(&dir.join("is.npz")).map_err(|e| fail(dir, e))?;
+    let get = |key: &str, width: usize| -> Result<Vec<f32>, CheckpointError> {
+        let a = arrays
+            .get(key)
+            .ok_or_else(|| fail(dir, format!("is.npz: missing key '{key}'")))?;
+        let v: Vec<f32> = a
+            .to_f64()
+            .map_err(|e| fail(dir, format!("is.npz: {key}: {e}")))?
+            .into_iter()
+            .map(|x| x as f32)
+            .collect();
+        if a.ndim() != 2 || a.shape[1] != width {
+            return Err(fail(dir, format!("is.npz: {key} has shape {:?}, expected (n, {width})", a.shape)));
+        }
+        Ok(v)
+    };
+    let split = |p: &str| -> Result<Transitions, CheckpointError> {
+        let t = Transitions {
+            obs_dim,
+            act_dim,
+            states: get(&format!("{p}_states"), obs_dim)?,
+            actions: get(&format!("{p}_actions"), act_dim)?,
+            next_states: get(&format!("{p}_next_states"), obs_dim)?,
+        };
+        if t.states.len() / obs_dim != t.len() || t.next_states.len() != t.states.len() {
+            return Err(fail(dir, format!("is.npz: the {p} arrays have different lengths")));
+        }
+        Ok(t)
+    };
+    let data = AgentData {
+        train: split("train")?,
+        val: split("val")?,
+    };
+    let n = read_npz(&dir.join("normaliser.npz")).map_err(|e| fail(dir, e))?;
+    let vec = |k: &str| -> Result<Vec<f32>, CheckpointError> {
+        let v = n
+            .get(k)
+            .ok_or_else(|| fail(dir, format!("normaliser.npz: missing key '{k}'")))?
+            .to_f64()
+            .map_err(|e| fail(dir, format!("normaliser.npz: {k}: {e}")))?;
+        if v.len() != obs_dim {
+            return Err(fail(dir, format!("normaliser.npz: {k} has {} values, expected {obs_dim}", v.len())));
+        }
+        Ok(v.into_iter().map(|x| x as f32).collect())
+    };
+    let norm = Normaliser {
+        mean: vec("mean")?,
+        std: vec("std")?,
+    };
+    let text = std::fs::read_to_string(dir.join("state.json")).map_err(|e| fail(dir, e))?;
+    let progress: Progress =
+        serde_json::from_str(&text).map_err(|e| fail(dir, format!("state.json: {e}")))?;
+    Ok((data, norm, progress))
+}

@@ -1,0 +1,250 @@
+//! The pieces of one iteration, each a function that `cilo.rs` calls in order.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use super::rollout::Episode;
+use super::transitions::{pair_inputs, Normaliser, Transitions};
+use crate::config::{AdmissionRule, Config};
+use crate::nn::{Model, NnError};
+
+/// Step 1: one pass of M over `train`; returns its mean loss.
+pub fn train_inverse_model(
+    m: &mut Model<f32>,
+    train: &Transitions,
+    norm: &Normaliser,
+    batch: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<f64, NnError> {
+    let x = train.m_inputs(norm);
+    m.train_epoch(&x, &train.actions, batch, rng)
+}
+
+/// M's error on `val`: the per-dimension mean squared error (the original uses it as the
+/// exploration's standard deviation) and the mean absolute error.
+pub fn inverse_model_error(
+    m: &mut Model<f32>,
+    val: &Transitions,
+    norm: &Normaliser,
+) -> Result<(Vec<f64>, f64), NnError> {
+    let a = val.act_dim;
+    let mut sq = vec![0.0f64; a];
+    let mut abs = 0.0f64;
+    let rows = val.len();
+    // In chunks so the activations stay small.
+    for start in (0..rows).step_by(4096) {
+        let end = (start + 4096).min(rows);
+        let d = val.obs_dim;
+        let x = pair_inputs(
+            &val.states[start * d..end * d],
+            &val.next_states[start * d..end * d],
+            d,
+            norm,
+        );
+        let pred = m.predict(&x)?;
+        for (p, t) in pred.chunks_exact(a).zip(val.actions[start * a..end * a].chunks_exact(a)) {
+            for j in 0..a {
+                let e = f64::from(p[j] - t[j]);
+                sq[j] += e * e;
+                abs += e.abs();
+            }
+        }
+    }
+    let n = rows.max(1) as f64;
+    Ok((sq.iter().map(|s| s / n).collect(), abs / (n * a as f64)))
+}
+
+/// Step 2: M's action labels for the expert's pairs `(s_t, s_{t+1})`, `(n, |a|)`.
+pub fn label_expert(
+    m: &mut Model<f32>,
+    expert: &Transitions,
+    norm: &Normaliser,
+) -> Result<Vec<f32>, NnError> {
+    let mut labels = Vec::with_capacity(expert.actions.len());
+    let d = expert.obs_dim;
+    for start in (0..expert.len()).step_by(4096) {
+        let end = (start + 4096).min(expert.len());
+        let x = pair_inputs(
+            &expert.states[start * d..end * d],
+            &expert.next_states[start * d..end * d],
+            d,
+            norm,
+        );
+        labels.extend_from_slice(m.predict(&x)?);
+    }
+    Ok(labels)
+}
+
+/// Step 3: one pass of pi over the expert's states, each repeated `repeat` times, towards
+/// `labels` plus exploration noise `Normal(0, sigma)` (none when `sigma` is `None`), clipped to
+/// the action bounds. Returns the mean loss.
+#[allow(clippy::too_many_arguments)]
+pub fn train_policy(
+    pi: &mut Model<f32>,
+    expert_states: &[f32],
+    labels: &[f32],
+    sigma: Option<&[f64]>,
+    bounds: (&[f64], &[f64]),
+    norm: &Normaliser,
+    cfg: &Config,
+    rng: &mut ChaCha8Rng,
+) -> Result<f64, NnError> {
+    let a = bounds.0.len();
+    let x_once = norm.apply(expert_states);
+    let mut x = Vec::with_capacity(x_once.len() * cfg.pi.repeat);
+    let mut y = Vec::with_capacity(labels.len() * cfg.pi.repeat);
+    for _ in 0..cfg.pi.repeat {
+        x.extend_from_slice(&x_once);
+        for row in labels.chunks_exact(a) {
+            for j in 0..a {
+                let noise = match sigma {
+                    Some(s) => s[j] * rng.sample::<f64, _>(StandardNormal),
+                    None => 0.0,
+                };
+                y.push((f64::from(row[j]) + noise).clamp(bounds.0[j], bounds.1[j]) as f32);
+            }
+        }
+    }
+    pi.train_epoch(&x, &y, cfg.pi.batch, rng)
+}
+
+/// What step 5 reports.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DiscriminatorReport {
+    /// Mean cross-entropy over the pass.
+    pub loss: f64,
+    /// Accuracy (eval mode, after the pass) on the agent and expert signatures of the pass.
+    pub accuracy: f64,
+    /// Per agent episode: D's probability that it is the expert's.
+    pub expert_prob: Vec<f64>,
+}
+
+/// Step 5: one pass of D (dropout on) over the agent episodes' signatures (class 0) and as many
+/// expert signatures drawn with replacement (class 1); then, in eval mode, D's verdict on each.
+pub fn train_discriminator(
+    d: &mut Model<f32>,
+    agent: &[Episode],
+    expert_signatures: &[Vec<f32>],
+    batch: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<DiscriminatorReport, NnError> {
+    let n = agent.len();
+    let width = expert_signatures.first().map_or(0, Vec::len);
+    let mut x = Vec::with_capacity(2 * n * width);
+    let mut classes = Vec::with_capacity(2 * n);
+    for e in agent {
+        x.extend_from_slice(&e.signature);
+        classes.push(0usize);
+    }
+    for _ in 0..n {
+        let k = rng.random_range(0..expert_signatures.len());
+        x.extend_from_slice(&expert_signatures[k]);
+        classes.push(1usize);
+    }
+    let loss = d.train_epoch(&x, &classes[..], batch, rng)?;
+    let mut correct = 0usize;
+    let mut expert_prob = Vec::with_capacity(n);
+    for (start, chunk) in (0..2 * n).step_by(8).map(|s| (s, (s + 8).min(2 * n))) {
+        let logits = d.predict(&x[start * width..chunk * width])?.to_vec();
+        for (r, l) in logits.chunks_exact(2).enumerate() {
+            let row = start + r;
+            let p_expert = 1.0 / (1.0 + f64::from(l[0] - l[1]).exp());
+            if (p_expert > 0.5) == (classes[row] == 1) {
+                correct += 1;
+            }
+            if row < n {
+                expert_prob.push(p_expert);
+            }
+        }
+    }
+    Ok(DiscriminatorReport {
+        loss,
+        accuracy: correct as f64 / (2 * n).max(1) as f64,
+        expert_prob,
+    })
+}
+
+/// Step 6: which agent episodes enter `I_s`, by the configured rule (`None`: every one).
+pub fn admitted(cfg: &Config, iteration: usize, expert_prob: Option<&[f64]>) -> Vec<bool> {
+    let Some(prob) = expert_prob else {
+        return vec![true; cfg.rollout_episodes];
+    };
+    let fooled: Vec<bool> = prob.iter().map(|&p| p > 0.5).collect();
+    match cfg.admission.rule {
+        AdmissionRule::Fooled => fooled,
+        AdmissionRule::AllThenFooled if iteration < cfg.admission.until => vec![true; prob.len()],
+        AdmissionRule::AllThenFooled => fooled,
+        AdmissionRule::TopFraction => {
+            let k = ((prob.len() as f64 * cfg.admission.fraction).round() as usize).min(prob.len());
+            let mut order: Vec<usize> = (0..prob.len()).collect();
+            order.sort_by(|&i, &j| prob[j].total_cmp(&prob[i]).then(i.cmp(&j)));
+            let mut keep = vec![false; prob.len()];
+            for &i in &order[..k] {
+                keep[i] = true;
+            }
+            keep
+        }
+    }
+}
+
+/// Adds an admitted episode's transitions to `I_s`: the first `train_fraction` of its steps to
+/// the training split, the rest to validation.
+pub fn grow(train: &mut Transitions, val: &mut Transitions, episode: &Episode, train_fraction: f64) {
+    let cut = ((episode.len as f64) * train_fraction).round() as usize;
+    train.push_path(&episode.states, &episode.actions, 0..cut);
+    val.push_path(&episode.states, &episode.actions, cut..episode.len);
+}
+
+/// Performance P of a return against the references.
+pub fn performance(ret: f64, expert: f64, random: f64) -> f64 {
+    (ret - random) / (expert - random)
+}
+
+/// Mean and (population) standard deviation.
+pub fn mean_std(x: &[f64]) -> (f64, f64) {
+    if x.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (m, (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn top_fraction_keeps_the_most_expert_like() {
+        let mut cfg = crate::config::Config::resolve("paper", "Hopper-v5", None, &[]).unwrap();
+        cfg.admission.rule = AdmissionRule::TopFraction;
+        cfg.admission.fraction = 0.5;
+        let keep = admitted(&cfg, 0, Some(&[0.1, 0.9, 0.3, 0.8]));
+        assert_eq!(keep, vec![false, true, false, true]);
+        cfg.admission.rule = AdmissionRule::Fooled;
+        assert_eq!(admitted(&cfg, 0, Some(&[0.1, 0.9, 0.3, 0.8])), vec![false, true, false, true]);
+        assert_eq!(admitted(&cfg, 0, Some(&[0.1, 0.2])), vec![false, false]);
+        cfg.admission.rule = AdmissionRule::AllThenFooled;
+        cfg.admission.until = 3;
+        assert_eq!(admitted(&cfg, 2, Some(&[0.1, 0.2])), vec![true, true]);
+        assert_eq!(admitted(&cfg, 3, Some(&[0.1, 0.7])), vec![false, true]);
+    }
+
+    #[test]
+    fn grow_splits_each_episode() {
+        let e = Episode {
+            states: (0..11).map(f64::from).collect(),
+            actions: (0..10).map(f64::from).collect(),
+            ret: 0.0,
+            len: 10,
+            terminated: true,
+            signature: vec![],
+        };
+        let (mut t, mut v) = (Transitions::new(1, 1), Transitions::new(1, 1));
+        grow(&mut t, &mut v, &e, 0.7);
+        assert_eq!((t.len(), v.len()), (7, 3));
+        assert_eq!(v.states, vec![7.0, 8.0, 9.0]);
+        assert_eq!(v.next_states, vec![8.0, 9.0, 10.0]);
+    }
+}

@@ -1,0 +1,360 @@
+//! A training run: its inputs, its directory, its networks, and the loop that calls one
+//! iteration after another, logging, plotting and checkpointing as it goes.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::state::{self, AgentData, Nets, Progress};
+use super::transitions::{Normaliser, Transitions};
+use super::TrainError;
+use crate::config::{Config, DiscriminatorArch, Loss as CfgLoss, Method};
+use crate::data::{Dataset, Layout};
+use crate::nn::{AdamConfig, Loss, Model, NetConfig, TrainConfig};
+use crate::run::metrics_log::{IterationMetrics, MetricsLog};
+use crate::run::plot::{draw_png, Curve, Panel};
+use crate::run::tensorboard::EventWriter;
+use envs::VecEnv;
+
+/// The returns that define P = (R - random) / (expert - random).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct References {
+    /// Mean return of the expert's episodes.
+    pub expert: f64,
+    /// Mean return of the random pool's completed episodes.
+    pub random: f64,
+}
+
+/// A run in progress.
+pub struct Trainer {
+    /// The resolved configuration.
+    pub cfg: Config,
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The expert's transitions: states and next states drive CILO; the actions are read only
+    /// by BC.
+    pub expert: Transitions,
+    /// Signatures of the expert's trajectories (or windows of them), for D.
+    pub expert_signatures: Vec<Vec<f32>>,
+    /// The random pool `I_pre`, split into training and validation.
+    pub pool: AgentData,
+    /// The agent data `I_s`.
+    pub agent: AgentData,
+    /// Input normalisation, fixed before training.
+    pub norm: Normaliser,
+    /// The networks.
+    pub nets: Nets,
+    /// Counters.
+    pub progress: Progress,
+    /// P's references.
+    pub refs: References,
+    /// The environment copies for rollouts.
+    pub venv: VecEnv,
+    /// Action bounds.
+    pub bounds: (Vec<f64>, Vec<f64>),
+    log: MetricsLog,
+    events: EventWriter,
+}
+
+/// Files of a run directory.
+pub mod files {
+    /// The resolved configuration.
+    pub const CONFIG: &str = "config.toml";
+    /// The expert data the run uses (a copy).
+    pub const EXPERT: &str = "expert.npz";
+    /// The random pool the run uses (a copy, or collected by the run).
+    pub const RANDOM: &str = "random.npz";
+    /// One row per iteration.
+    pub const METRICS: &str = "metrics.csv";
+    /// P and AER over iterations.
+    pub const PLOT: &str = "curves.png";
+    /// The P references.
+    pub const REFERENCES: &str = "references.json";
+    /// Checkpoints directory.
+    pub const CHECKPOINTS: &str = "checkpoints";
+}
+
+/// A seeded generator for one purpose within one iteration: the same on a resumed run.
+pub fn rng_for(seed: u64, iteration: usize, purpose: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream((iteration as u64) << 8 | purpose);
+    rng
+}
+
+impl Trainer {
+    /// Starts a new run in `dir` (which must not exist, or be empty).
+    pub fn create(
+        cfg: Config,
+        dir: &Path,
+        expert: &Dataset,
+        random: &Dataset,
+        threads: usize,
+    ) -> Result<Trainer, TrainError> {
+        if dir.exists() && std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_some()) {
+            return Err(TrainError::RunExists(dir.display().to_string()));
+        }
+        std::fs::create_dir_all(dir.join(files::CHECKPOINTS)).map_err(|e| TrainError::file(dir, e))?;
+        let probe = envs::make(&cfg.env)?;
+        expert.validate_dims(probe.obs_dim(), probe.action_dim())?;
+        random.validate_dims(probe.obs_dim(), probe.action_dim())?;
+        let refs = references(expert, random)?;
+        expert.write(&dir.join(files::EXPERT), Layout::Experts)?;
+        random.write(&dir.join(files::RANDOM), Layout::Experts)?;
+        write_text(&dir.join(files::CONFIG), &cfg.to_toml())?;
+        write_text(
+            &dir.join(files::REFERENCES),
+            &serde_json::to_string_pretty(&refs).expect("plain numbers"),
+        )?;
+        let log = MetricsLog::create(&dir.join(files::METRICS)).map_err(|e| TrainError::file(dir, e))?;
+        Self::assemble(cfg, dir, expert, random, refs, log, threads, None)
+    }
+
+    /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
+    pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
+        let cfg_path = dir.join(files::CONFIG);
+        let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
+        let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
+        let expert = Dataset::read(&dir.join(files::EXPERT))?;
+        let random = Dataset::read(&dir.join(files::RANDOM))?;
+        let refs = references(&expert, &random)?;
+        let last = state::resolve(&dir.join(files::CHECKPOINTS).join("last"));
+        let done = match &last {
+            Some(ckpt) => {
+                let text = std::fs::read_to_string(ckpt.join("state.json"))
+                    .map_err(|e| TrainError::file(ckpt, e))?;
+                serde_json::from_str::<Progress>(&text)
+                    .map_err(|e| TrainError::Corrupt(format!("{}: {e}", ckpt.display())))?
+                    .iteration
+            }
+            None => 0,
+        };
+        let log = MetricsLog::resume(&dir.join(files::METRICS), done)
+            .map_err(|e| TrainError::file(dir, e))?;
+        Self::assemble(cfg, dir, &expert, &random, refs, log, threads, last.as_deref())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        cfg: Config,
+        dir: &Path,
+        expert: &Dataset,
+        random: &Dataset,
+        refs: References,
+        log: MetricsLog,
+        threads: usize,
+        checkpoint: Option<&Path>,
+    ) -> Result<Trainer, TrainError> {
+        let venv = VecEnv::new(&cfg.env, cfg.rollout_episodes, threads.max(1))?;
+        let (d, a) = (venv.obs_dim(), venv.action_dim());
+        let bounds = (venv.action_space().low.clone(), venv.action_space().high.clone());
+        let expert_t = dataset_transitions(expert, 0..expert.len());
+        let train_rows = cfg.random_pool.train.min(random.len());
+        let pool = AgentData {
+            train: dataset_transitions(random, 0..train_rows),
+            val: dataset_transitions(random, train_rows..random.len()),
+        };
+        let expert_signatures = expert_signatures(expert, cfg.d.depth, cfg.d.expert_window)?;
+        let mut nets = build_nets(&cfg, d, a, expert_signatures.first().map_or(0, Vec::len))?;
+        let fitted = || {
+            if cfg.normalise_states {
+                Normaliser::fit(&[&pool.train.states, &pool.val.states, &expert_t.states], d)
+            } else {
+                Normaliser::identity(d)
+            }
+        };
+        let (agent, norm, progress) = match checkpoint {
+            Some(ckpt) => state::load(ckpt, &mut nets, d, a)?,
+            None => (
+                AgentData {
+                    train: Transitions::new(d, a),
+                    val: Transitions::new(d, a),
+                },
+                fitted(),
+                Progress {
+                    env_steps: random.len() as u64,
+                    ..Default::default()
+                },
+            ),
+        };
+        let events = EventWriter::create(dir).map_err(|e| TrainError::file(dir, e))?;
+        Ok(Trainer {
+            cfg,
+            dir: dir.to_path_buf(),
+            expert: expert_t,
+            expert_signatures,
+            pool,
+            agent,
+            norm,
+            nets,
+            progress,
+            refs,
+            venv,
+            bounds,
+            log,
+            events,
+        })
+    }
+
+    /// Runs the remaining iterations, calling `on_iteration` after each.
+    pub fn run(&mut self, mut on_iteration: impl FnMut(&IterationMetrics)) -> Result<(), TrainError> {
+        while self.progress.iteration < self.cfg.iterations {
+            let start = Instant::now();
+            let mut row = self.iterate()?;
+            row.secs_total = start.elapsed().as_secs_f64();
+            self.progress.iteration += 1;
+            self.progress.env_steps = row.env_steps;
+            let ckpts = self.dir.join(files::CHECKPOINTS);
+            if self.progress.best_p.is_none_or(|(p, _)| row.p_mean > p) {
+                self.progress.best_p = Some((row.p_mean, row.iteration));
+                state::save(&ckpts.join("best"), &self.nets, &self.agent, &self.norm, &self.progress)?;
+            }
+            state::save(&ckpts.join("last"), &self.nets, &self.agent, &self.norm, &self.progress)?;
+            self.record(&row)?;
+            on_iteration(&row);
+        }
+        Ok(())
+    }
+
+    fn record(&mut self, row: &IterationMetrics) -> Result<(), TrainError> {
+        let dir = self.dir.clone();
+        self.log.push(row.clone()).map_err(|e| TrainError::file(&dir, e))?;
+        self.events
+            .scalars(
+                row.iteration as i64,
+                &[
+                    ("P", row.p_mean),
+                    ("AER", row.aer_mean),
+                    ("M/train_loss", row.m_train_loss),
+                    ("M/val_error", row.m_val_error),
+                    ("pi/loss", row.pi_loss),
+                    ("D/accuracy", row.d_accuracy),
+                    ("D/fooled", row.fooled as f64),
+                    ("I_s/size", row.is_size as f64),
+                ],
+            )
+            .map_err(|e| TrainError::file(&dir, e))?;
+        let p: Vec<(f64, f64)> = self.log.rows().iter().map(|r| (r.iteration as f64, r.p_mean)).collect();
+        let aer: Vec<(f64, f64)> =
+            self.log.rows().iter().map(|r| (r.iteration as f64, r.aer_mean)).collect();
+        let label = format!("{:?}", self.cfg.method).to_lowercase();
+        draw_png(
+            &self.dir.join(files::PLOT),
+            &[
+                Panel {
+                    title: &format!("{}: performance P", self.cfg.task),
+                    y_label: "P",
+                    curves: vec![Curve { label: &label, points: &p }],
+                },
+                Panel {
+                    title: "average episodic return",
+                    y_label: "AER",
+                    curves: vec![Curve { label: &label, points: &aer }],
+                },
+            ],
+        )
+        .map_err(TrainError::Plot)
+    }
+}
+
+/// P's references of a run's data: the expert's mean return, the random pool's.
+pub fn references(expert: &Dataset, random: &Dataset) -> Result<References, TrainError> {
+    let expert_r = expert
+        .return_stats()
+        .ok_or_else(|| TrainError::Corrupt(format!("{}: no episode returns", expert.source)))?
+        .0;
+    let random_r = random.return_stats().ok_or_else(|| {
+        TrainError::Corrupt(format!("{}: no completed episode to give a random return", random.source))
+    })?;
+    if (expert_r - random_r.0).abs() < 1e-9 {
+        return Err(TrainError::Corrupt(format!(
+            "the expert's and the random pool's returns are both {expert_r}: P is undefined"
+        )));
+    }
+    Ok(References {
+        expert: expert_r,
+        random: random_r.0,
+    })
+}
+
+fn dataset_transitions(ds: &Dataset, rows: std::ops::Range<usize>) -> Transitions {
+    let mut t = Transitions::new(ds.obs_dim, ds.act_dim);
+    for i in rows {
+        t.push(ds.state(i), ds.action(i), ds.next_state(i));
+    }
+    t
+}
+
+/// The signatures of the expert's episodes (states, then the last next state), or of
+/// consecutive windows of `window` states when `window > 0`.
+pub fn expert_signatures(ds: &Dataset, depth: usize, window: usize) -> Result<Vec<Vec<f32>>, TrainError> {
+    let d = ds.obs_dim;
+    let mut paths = Vec::new();
+    for ep in ds.episodes() {
+        let mut path: Vec<f64> = ds.states[ep.start * d..ep.end * d].to_vec();
+        path.extend_from_slice(ds.next_state(ep.end - 1));
+        if window == 0 {
+            paths.push(path);
+        } else {
+            for w in path.chunks(window * d).filter(|w| w.len() >= 2 * d) {
+                paths.push(w.to_vec());
+            }
+        }
+    }
+    use rayon::prelude::*;
+    paths
+        .par_iter()
+        .map(|p| {
+            pathsig::signature(p, d, depth)
+                .map(|s| s.into_iter().map(|x| x as f32).collect())
+                .map_err(TrainError::Signature)
+        })
+        .collect()
+}
+
+fn loss_of(l: CfgLoss) -> Loss {
+    match l {
+        CfgLoss::L1 => Loss::L1,
+        CfgLoss::Mse => Loss::Mse,
+    }
+}
+
+/// Builds M, pi and D for a configuration (seeded from `cfg.seed`).
+pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Nets, TrainError> {
+    let uses_m = cfg.method != Method::Bc;
+    let uses_d = matches!(cfg.method, Method::Cilo | Method::CiloGreedy);
+    let m = if uses_m {
+        let net = NetConfig::inverse_dynamics(d, a)
+            .with_hidden(cfg.m.hidden)
+            .with_seed(cfg.seed.wrapping_mul(3) + 1);
+        Some(Model::new(net, TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr))?)
+    } else {
+        None
+    };
+    let mut pi_train = TrainConfig::new(loss_of(cfg.pi.loss), cfg.pi.lr);
+    pi_train.loss_scale = cfg.pi.loss_scale;
+    if cfg.pi.grad_clamp > 0.0 {
+        pi_train.adam = AdamConfig::new(cfg.pi.lr).with_grad_clamp(cfg.pi.grad_clamp);
+    }
+    let pi_net = NetConfig::policy(d, a)
+        .with_hidden(cfg.pi.hidden)
+        .with_seed(cfg.seed.wrapping_mul(3) + 2);
+    let pi = Model::new(pi_net, pi_train)?;
+    let dnet = if uses_d {
+        let mut net = match cfg.d.arch {
+            DiscriminatorArch::Table1 => NetConfig::discriminator(sig_len),
+            DiscriminatorArch::Narrow => NetConfig::discriminator_narrow(sig_len),
+        }
+        .with_seed(cfg.seed.wrapping_mul(3) + 3);
+        net.dropout = cfg.d.dropout;
+        Some(Model::new(net, TrainConfig::new(Loss::CrossEntropy, cfg.d.lr))?)
+    } else {
+        None
+    };
+    Ok(Nets { m, pi, d: dnet })
+}
+
+fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
+    crate::run::atomic::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::file(path, e))
+}

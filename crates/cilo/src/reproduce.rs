@@ -1,0 +1,272 @@
+//! `cilo reproduce`: every task x method x seed, resumable, then the results table and curves.
+//!
+//! Layout of the output directory:
+//! ```text
+//! DIR/pools/TASK.npz                 the random pool of each task (collected once, seed 0)
+//! DIR/runs/TASK/METHOD/seedS/        one run directory each (see `cilo train`)
+//! DIR/results.csv, DIR/results.md    per task and method: P and AER over seeds, and more
+//! DIR/curves.png                     P over iterations, one panel per task, one curve per method
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::algo::trainer::files;
+use crate::algo::{evaluate, TrainError, Trainer};
+use crate::config::Config;
+use crate::data::{Dataset, Layout};
+use crate::run::metrics_log::{IterationMetrics, MetricsLog};
+use crate::run::plot::{draw_png, Curve, Panel};
+
+/// What to reproduce.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Task ids (preset tables), e.g. `Hopper-v5`.
+    pub tasks: Vec<String>,
+    /// Methods, e.g. `cilo`, `bc`, `bco`.
+    pub methods: Vec<String>,
+    /// Seeds 0..seeds.
+    pub seeds: u64,
+    /// Iterations per run (None: the preset's).
+    pub iterations: Option<usize>,
+    /// The preset.
+    pub preset: String,
+    /// The expert file of each task.
+    pub experts: Vec<PathBuf>,
+    /// Evaluation episodes per run.
+    pub eval_episodes: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Extra `key=value` overrides for every run.
+    pub overrides: Vec<String>,
+}
+
+/// One row of `results.csv`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResultRow {
+    /// Task.
+    pub task: String,
+    /// Method.
+    pub method: String,
+    /// Seeds evaluated.
+    pub seeds: usize,
+    /// Mean over seeds of each seed's best checkpoint's mean P (50 episodes).
+    pub p_mean: f64,
+    /// Standard deviation of that over seeds.
+    pub p_std: f64,
+    /// Mean AER over seeds.
+    pub aer_mean: f64,
+    /// Standard deviation of AER over seeds.
+    pub aer_std: f64,
+    /// The expert's return used by P.
+    pub expert_return: f64,
+    /// The random policy's return used by P.
+    pub random_return: f64,
+    /// Iterations run per seed.
+    pub iterations: usize,
+    /// Mean iteration at which the rollouts first reached P >= 0.9 (None: never).
+    pub iterations_to_p09: Option<f64>,
+    /// Mean environment steps taken by then.
+    pub env_steps_to_p09: Option<f64>,
+    /// Mean wall seconds per run (sum of its iterations).
+    pub wall_secs: f64,
+    /// Peak resident memory of the process while it ran these runs, MB.
+    pub peak_mb: f64,
+}
+
+/// Runs (or resumes, or skips when finished) every run of the plan, then writes the results.
+/// `progress` receives a line of text per finished run.
+pub fn reproduce(
+    plan: &Plan,
+    out: &Path,
+    mut progress: impl FnMut(&str),
+    mut on_iteration: impl FnMut(&str, &IterationMetrics),
+) -> Result<Vec<ResultRow>, TrainError> {
+    std::fs::create_dir_all(out.join("pools")).map_err(|e| TrainError::file(out, e))?;
+    let mut rows = Vec::new();
+    let mut curves: Vec<(String, String, Vec<(f64, f64)>)> = Vec::new();
+    for (task, expert_path) in plan.tasks.iter().zip(&plan.experts) {
+        let expert = Dataset::read(expert_path)?;
+        let base = Config::resolve(&plan.preset, task, None, &plan.overrides)?;
+        let pool_path = out.join("pools").join(format!("{task}.npz"));
+        let pool = if pool_path.exists() {
+            Dataset::read(&pool_path)?
+        } else {
+            progress(&format!("{task}: collecting the random pool ({} steps)", base.random_pool.steps));
+            let pool = crate::data::collect_random(&base.env, base.random_pool.steps, 0)?;
+            pool.write(&pool_path, Layout::Experts)?;
+            pool
+        };
+        for method in &plan.methods {
+            let mut evals = Vec::new();
+            let mut reach = Vec::new();
+            let mut wall = Vec::new();
+            let mut per_seed_curves = Vec::new();
+            reset_peak_rss();
+            let mut iterations = 0;
+            for seed in 0..plan.seeds {
+                let dir = out.join("runs").join(task).join(method).join(format!("seed{seed}"));
+                let mut overrides = plan.overrides.clone();
+                overrides.push(format!("method=\"{method}\""));
+                overrides.push(format!("seed={seed}"));
+                if let Some(n) = plan.iterations {
+                    overrides.push(format!("iterations={n}"));
+                }
+                let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
+                iterations = cfg.iterations;
+                let label = format!("{task} {method} seed {seed}");
+                let started = Instant::now();
+                let mut trainer = if dir.join(files::CONFIG).exists() {
+                    Trainer::resume(&dir, plan.threads)?
+                } else {
+                    Trainer::create(cfg, &dir, &expert, &pool, plan.threads)?
+                };
+                trainer.run(|row| on_iteration(&label, row))?;
+                drop(trainer);
+                let log = MetricsLog::resume(&dir.join(files::METRICS), usize::MAX)
+                    .map_err(|e| TrainError::file(&dir, e))?;
+                let first = log.rows().iter().find(|r| r.p_mean >= 0.9);
+                reach.push(first.map(|r| (r.iteration as f64, r.env_steps as f64)));
+                wall.push(log.rows().iter().map(|r| r.secs_total).sum::<f64>());
+                per_seed_curves.push(log.rows().iter().map(|r| r.p_mean).collect::<Vec<_>>());
+                let e = evaluate(&dir, "best", plan.eval_episodes, plan.threads)?;
+                progress(&format!(
+                    "{label}: best checkpoint P {:.3} AER {:.1} ({:.0} s)",
+                    e.p_mean,
+                    e.aer_mean,
+                    started.elapsed().as_secs_f64()
+                ));
+                evals.push(e);
+            }
+            let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
+            let aers: Vec<f64> = evals.iter().map(|e| e.aer_mean).collect();
+            let (p_mean, p_std) = crate::algo::steps::mean_std(&ps);
+            let (aer_mean, aer_std) = crate::algo::steps::mean_std(&aers);
+            let reached: Vec<(f64, f64)> = reach.iter().flatten().copied().collect();
+            let all_reached = !reach.is_empty() && reached.len() == reach.len();
+            let refs = evals[0].references;
+            rows.push(ResultRow {
+                task: task.clone(),
+                method: method.clone(),
+                seeds: evals.len(),
+                p_mean,
+                p_std,
+                aer_mean,
+                aer_std,
+                expert_return: refs.expert,
+                random_return: refs.random,
+                iterations,
+                iterations_to_p09: all_reached
+                    .then(|| reached.iter().map(|r| r.0).sum::<f64>() / reached.len() as f64),
+                env_steps_to_p09: all_reached
+                    .then(|| reached.iter().map(|r| r.1).sum::<f64>() / reached.len() as f64),
+                wall_secs: wall.iter().sum::<f64>() / wall.len().max(1) as f64,
+                peak_mb: peak_rss_mb(),
+            });
+            let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
+            let mean_curve = (0..len)
+                .map(|i| {
+                    let v = per_seed_curves.iter().map(|c| c[i]).sum::<f64>() / per_seed_curves.len() as f64;
+                    (i as f64, v)
+                })
+                .collect();
+            curves.push((task.clone(), method.clone(), mean_curve));
+            write_results(out, &rows, &curves)?;
+        }
+    }
+    Ok(rows)
+}
+
+fn write_results(
+    out: &Path,
+    rows: &[ResultRow],
+    curves: &[(String, String, Vec<(f64, f64)>)],
+) -> Result<(), TrainError> {
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
+    let mut csv = String::from(
+        "task,method,seeds,p_mean,p_std,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
+    );
+    let mut md = String::from(
+        "| task | method | P (mean +- std over seeds) | AER | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        csv.push_str(&format!(
+            "{},{},{},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{:.0}\n",
+            r.task,
+            r.method,
+            r.seeds,
+            r.p_mean,
+            r.p_std,
+            r.aer_mean,
+            r.aer_std,
+            r.expert_return,
+            r.random_return,
+            r.iterations,
+            r.iterations_to_p09.map_or(String::new(), |x| format!("{x:.1}")),
+            r.env_steps_to_p09.map_or(String::new(), |x| format!("{x:.0}")),
+            r.wall_secs,
+            r.peak_mb
+        ));
+        md.push_str(&format!(
+            "| {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {:.0} MB |\n",
+            r.task,
+            r.method,
+            r.p_mean,
+            r.p_std,
+            r.aer_mean,
+            r.aer_std,
+            r.expert_return,
+            r.random_return,
+            r.iterations,
+            opt(r.iterations_to_p09),
+            opt(r.env_steps_to_p09),
+            r.wall_secs,
+            r.peak_mb
+        ));
+    }
+    let w = |name: &str, text: &str| {
+        crate::run::atomic::write_atomic(&out.join(name), text.as_bytes()).map_err(|e| TrainError::file(out, e))
+    };
+    w("results.csv", &csv)?;
+    w("results.md", &md)?;
+    let mut tasks: Vec<&str> = curves.iter().map(|c| c.0.as_str()).collect();
+    tasks.dedup();
+    let titles: Vec<String> = tasks.iter().map(|t| format!("{t}: P over iterations (mean over seeds)")).collect();
+    let panels: Vec<Panel> = tasks
+        .iter()
+        .zip(&titles)
+        .map(|(t, title)| Panel {
+            title,
+            y_label: "P",
+            curves: curves
+                .iter()
+                .filter(|c| c.0 == *t)
+                .map(|c| Curve {
+                    label: &c.1,
+                    points: &c.2,
+                })
+                .collect(),
+        })
+        .collect();
+    draw_png(&out.join("curves.png"), &panels).map_err(TrainError::Plot)
+}
+
+/// Resets the kernel's peak-RSS counter of this process (Linux; ignored elsewhere).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The peak resident memory of this process since the last reset, in MB (0 when unknown).
+pub fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}

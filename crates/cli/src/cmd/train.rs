@@ -1,0 +1,149 @@
+//! `cilo train`: a CILO (or baseline) run, new or resumed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use cilo::algo::Trainer;
+use cilo::config::Config;
+use cilo::data::Dataset;
+use cilo::run::metrics_log::IterationMetrics;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+
+/// Arguments of `cilo train`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Environment id, e.g. `Hopper-v5` (the preset's table for it supplies the options).
+    #[arg(long, required_unless_present = "resume")]
+    env: Option<String>,
+    /// Expert data (.npz, either layout); only its states reach CILO.
+    #[arg(long, required_unless_present = "resume")]
+    expert: Option<PathBuf>,
+    /// Random pool I_pre (.npz); collected by the run when left out.
+    #[arg(long)]
+    random: Option<PathBuf>,
+    /// Preset: `paper` or `scripts`.
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// A TOML file merged over the preset.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// `key=value` overrides merged last, e.g. `--set m.lr=5e-4` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Learner: cilo, bc, bco, cilo-no-d, cilo-greedy.
+    #[arg(long)]
+    method: Option<String>,
+    /// Iterations (overrides the preset).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Seed of every random number in the run.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Quiet, and one JSON object per iteration on stdout.
+    #[arg(long)]
+    json: bool,
+    /// The run directory (must not exist yet).
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
+}
+
+/// Runs `cilo train`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    super::init_threads(args.threads)?;
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let mut trainer = match &args.resume {
+        Some(dir) => Trainer::resume(dir, threads)
+            .with_context(|| format!("resuming the run in {}", dir.display()))?,
+        None => {
+            let env = args.env.as_deref().expect("clap requires --env");
+            let expert_path = args.expert.as_deref().expect("clap requires --expert");
+            let out = args.out.as_deref().expect("clap requires --out");
+            let mut overrides = args.set.clone();
+            if let Some(m) = &args.method {
+                overrides.push(format!("method=\"{m}\""));
+            }
+            if let Some(n) = args.iterations {
+                overrides.push(format!("iterations={n}"));
+            }
+            if let Some(s) = args.seed {
+                overrides.push(format!("seed={s}"));
+            }
+            let cfg = Config::resolve(&args.preset, env, args.config.as_deref(), &overrides)?;
+            let expert = Dataset::read(expert_path)?;
+            let random = random_pool(&cfg, args.random.as_deref(), args.json)?;
+            Trainer::create(cfg, out, &expert, &random, threads)?
+        }
+    };
+    train(&mut trainer, args.json)
+}
+
+/// Loads the random pool, or collects one with the configuration's size and seed.
+pub fn random_pool(cfg: &Config, path: Option<&Path>, quiet: bool) -> anyhow::Result<Dataset> {
+    if let Some(p) = path {
+        return Ok(Dataset::read(p)?);
+    }
+    if !quiet {
+        eprintln!(
+            "collecting the random pool: {} uniform-random steps on {}",
+            cfg.random_pool.steps, cfg.env
+        );
+    }
+    let pool = cilo::data::collect_random(&cfg.env, cfg.random_pool.steps, cfg.seed)
+        .context("collecting the random pool")?;
+    Ok(pool)
+}
+
+/// Runs the trainer's remaining iterations with a progress bar (or JSON lines).
+pub fn train(trainer: &mut Trainer, json: bool) -> anyhow::Result<()> {
+    let total = trainer.cfg.iterations as u64;
+    let done = trainer.progress.iteration as u64;
+    if done >= total {
+        bail!(
+            "{}: the run has already completed its {total} iterations",
+            trainer.dir.display()
+        );
+    }
+    let bar = if json {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} iterations, ETA {eta}  {msg}",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(format!("{} {:?}", trainer.cfg.task, trainer.cfg.method).to_lowercase());
+        bar.set_position(done);
+        bar
+    };
+    let result = trainer.run(|row: &IterationMetrics| {
+        if json {
+            println!("{}", json!(row));
+        } else {
+            bar.set_message(format!(
+                "P {:.3} AER {:.1} |I_s| {} fooled {}",
+                row.p_mean, row.aer_mean, row.is_size, row.fooled
+            ));
+            bar.inc(1);
+        }
+    });
+    bar.finish();
+    result?;
+    if !json {
+        let best = trainer.progress.best_p.map_or(0.0, |(p, _)| p);
+        eprintln!(
+            "done: best P {best:.3}; run directory {} (metrics.csv, curves.png, checkpoints/)",
+            trainer.dir.display()
+        );
+    }
+    Ok(())
+}
