@@ -81,6 +81,18 @@ pub enum Loss {
     Mse,
 }
 
+/// What pi is trained towards.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PolicyTargets {
+    /// M's labels of the expert's transitions (with exploration noise): CILO.
+    #[default]
+    Labels,
+    /// Uniform random actions within the bounds: a deliberately broken variant, kept to check
+    /// that learning comes from the labels.
+    UniformRandom,
+}
+
 /// Form of the discriminator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -147,6 +159,9 @@ pub struct PolicyConfig {
     pub grad_clamp: f64,
     /// Factor on the loss before the backward pass (the original: 100).
     pub loss_scale: f64,
+    /// What pi is trained towards (`labels`; `uniform-random` is a broken variant for checks).
+    #[serde(default)]
+    pub targets: PolicyTargets,
 }
 
 /// Settings of the discriminator.
@@ -237,7 +252,11 @@ impl Config {
             .map(|(_, text)| *text)
             .ok_or_else(|| ConfigError::UnknownPreset {
                 name: preset.to_string(),
-                known: PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+                known: PRESETS
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
             })?;
         let source = format!("preset '{preset}'");
         let doc = parse_table(text, &source)?;
@@ -274,13 +293,12 @@ impl Config {
         for item in overrides {
             apply_override(&mut table, item)?;
         }
-        let config: Config =
-            Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::Invalid {
-                    source_name: format!("configuration for {task} (preset '{preset}')"),
-                    message: e.message().to_string(),
-                })?;
+        let config: Config = Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid {
+                source_name: format!("configuration for {task} (preset '{preset}')"),
+                message: e.message().to_string(),
+            })?;
         config.validate()?;
         Ok(config)
     }
@@ -308,7 +326,11 @@ impl Config {
                 message,
             })
         };
-        for (name, v) in [("m.lr", self.m.lr), ("pi.lr", self.pi.lr), ("d.lr", self.d.lr)] {
+        for (name, v) in [
+            ("m.lr", self.m.lr),
+            ("pi.lr", self.pi.lr),
+            ("d.lr", self.d.lr),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return fail(format!("{name} must be a positive number, got {v}"));
             }
@@ -339,7 +361,12 @@ impl Config {
         for (name, v, lo, hi) in [
             ("pi.greedy_fraction", self.pi.greedy_fraction, 0.0, 1.0),
             ("d.dropout", self.d.dropout, 0.0, 0.999),
-            ("admission.train_fraction", self.admission.train_fraction, 0.0, 1.0),
+            (
+                "admission.train_fraction",
+                self.admission.train_fraction,
+                0.0,
+                1.0,
+            ),
             ("admission.fraction", self.admission.fraction, 0.0, 1.0),
         ] {
             if !(lo..=hi).contains(&v) {

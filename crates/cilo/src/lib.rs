@@ -3,6 +3,7 @@
 pub mod algo;
 pub mod config;
 pub mod data;
+pub mod demo;
 pub mod io;
 pub mod lqr;
 pub mod nn;

@@ -29,7 +29,9 @@ pub enum LqrError {
         nv: usize,
     },
     /// The Riccati iteration did not converge.
-    #[error("the Riccati iteration did not converge (the linearised system may not be stabilisable)")]
+    #[error(
+        "the Riccati iteration did not converge (the linearised system may not be stabilisable)"
+    )]
     NoConvergence,
 }
 
@@ -80,7 +82,11 @@ pub fn lqr_controller(
             nv,
         });
     }
-    let x_star: Vec<f64> = qpos_star.iter().copied().chain((0..nv).map(|_| 0.0)).collect();
+    let x_star: Vec<f64> = qpos_star
+        .iter()
+        .copied()
+        .chain((0..nv).map(|_| 0.0))
+        .collect();
     let u_star = vec![0.0; m];
     let mut next = |x: &[f64], u: &[f64]| -> Result<Vec<f64>, EnvError> {
         env.reset_to_state(&x[..nq], &x[nq..])?;
@@ -195,7 +201,8 @@ fn solve(s: &[f64], rhs: &[f64], m: usize, d: usize) -> Option<Vec<f64>> {
     let mut a = s.to_vec();
     let mut x = rhs.to_vec();
     for col in 0..m {
-        let pivot = (col..m).max_by(|&i, &j| a[i * m + col].abs().total_cmp(&a[j * m + col].abs()))?;
+        let pivot =
+            (col..m).max_by(|&i, &j| a[i * m + col].abs().total_cmp(&a[j * m + col].abs()))?;
         if a[pivot * m + col].abs() < 1e-300 {
             return None;
         }
@@ -224,6 +231,20 @@ fn solve(s: &[f64], rhs: &[f64], m: usize, d: usize) -> Option<Vec<f64>> {
         }
     }
     Some(x)
+}
+
+impl crate::policy::Policy for LinearController {
+    fn obs_dim(&self) -> usize {
+        self.x_star.len()
+    }
+
+    fn act_dim(&self) -> usize {
+        self.low.len()
+    }
+
+    fn act(&self, obs: &[f64], _step: usize, _rng: &mut dyn rand::RngCore) -> Vec<f64> {
+        LinearController::act(self, obs)
+    }
 }
 
 #[cfg(test)]

@@ -43,6 +43,9 @@ pub struct Plan {
     pub overrides: Vec<String>,
 }
 
+/// Mean P curves: (task, method, points).
+type Curves = Vec<(String, String, Vec<(f64, f64)>)>;
+
 /// One row of `results.csv`.
 #[derive(Debug, Clone, Serialize)]
 pub struct ResultRow {
@@ -86,7 +89,7 @@ pub fn reproduce(
 ) -> Result<Vec<ResultRow>, TrainError> {
     std::fs::create_dir_all(out.join("pools")).map_err(|e| TrainError::file(out, e))?;
     let mut rows = Vec::new();
-    let mut curves: Vec<(String, String, Vec<(f64, f64)>)> = Vec::new();
+    let mut curves: Curves = Vec::new();
     for (task, expert_path) in plan.tasks.iter().zip(&plan.experts) {
         let expert = Dataset::read(expert_path)?;
         let base = Config::resolve(&plan.preset, task, None, &plan.overrides)?;
@@ -94,7 +97,10 @@ pub fn reproduce(
         let pool = if pool_path.exists() {
             Dataset::read(&pool_path)?
         } else {
-            progress(&format!("{task}: collecting the random pool ({} steps)", base.random_pool.steps));
+            progress(&format!(
+                "{task}: collecting the random pool ({} steps)",
+                base.random_pool.steps
+            ));
             let pool = crate::data::collect_random(&base.env, base.random_pool.steps, 0)?;
             pool.write(&pool_path, Layout::Experts)?;
             pool
@@ -107,7 +113,11 @@ pub fn reproduce(
             reset_peak_rss();
             let mut iterations = 0;
             for seed in 0..plan.seeds {
-                let dir = out.join("runs").join(task).join(method).join(format!("seed{seed}"));
+                let dir = out
+                    .join("runs")
+                    .join(task)
+                    .join(method)
+                    .join(format!("seed{seed}"));
                 let mut overrides = plan.overrides.clone();
                 overrides.push(format!("method=\"{method}\""));
                 overrides.push(format!("seed={seed}"));
@@ -168,7 +178,8 @@ pub fn reproduce(
             let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
             let mean_curve = (0..len)
                 .map(|i| {
-                    let v = per_seed_curves.iter().map(|c| c[i]).sum::<f64>() / per_seed_curves.len() as f64;
+                    let v = per_seed_curves.iter().map(|c| c[i]).sum::<f64>()
+                        / per_seed_curves.len() as f64;
                     (i as f64, v)
                 })
                 .collect();
@@ -182,7 +193,7 @@ pub fn reproduce(
 fn write_results(
     out: &Path,
     rows: &[ResultRow],
-    curves: &[(String, String, Vec<(f64, f64)>)],
+    curves: &Curves,
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
@@ -204,8 +215,10 @@ fn write_results(
             r.expert_return,
             r.random_return,
             r.iterations,
-            r.iterations_to_p09.map_or(String::new(), |x| format!("{x:.1}")),
-            r.env_steps_to_p09.map_or(String::new(), |x| format!("{x:.0}")),
+            r.iterations_to_p09
+                .map_or(String::new(), |x| format!("{x:.1}")),
+            r.env_steps_to_p09
+                .map_or(String::new(), |x| format!("{x:.0}")),
             r.wall_secs,
             r.peak_mb
         ));
@@ -227,13 +240,17 @@ fn write_results(
         ));
     }
     let w = |name: &str, text: &str| {
-        crate::run::atomic::write_atomic(&out.join(name), text.as_bytes()).map_err(|e| TrainError::file(out, e))
+        crate::run::atomic::write_atomic(&out.join(name), text.as_bytes())
+            .map_err(|e| TrainError::file(out, e))
     };
     w("results.csv", &csv)?;
     w("results.md", &md)?;
     let mut tasks: Vec<&str> = curves.iter().map(|c| c.0.as_str()).collect();
     tasks.dedup();
-    let titles: Vec<String> = tasks.iter().map(|t| format!("{t}: P over iterations (mean over seeds)")).collect();
+    let titles: Vec<String> = tasks
+        .iter()
+        .map(|t| format!("{t}: P over iterations (mean over seeds)"))
+        .collect();
     let panels: Vec<Panel> = tasks
         .iter()
         .zip(&titles)

@@ -36,7 +36,10 @@ fn shipped_files_read_with_expected_contents() {
     }
     assert_eq!(files.len(), 10, "{files:?}");
     let hopper = Dataset::read(&shared().join("experts/Hopper-v5_trpo.npz")).unwrap();
-    assert_eq!((hopper.len(), hopper.obs_dim, hopper.act_dim), (10000, 11, 3));
+    assert_eq!(
+        (hopper.len(), hopper.obs_dim, hopper.act_dim),
+        (10000, 11, 3)
+    );
     assert_eq!(hopper.n_episodes(), 10);
     assert_eq!(hopper.precision, Precision::F32);
     let (mean, _) = hopper.return_stats().unwrap();
@@ -46,8 +49,7 @@ fn shipped_files_read_with_expected_contents() {
     assert!(matches!(e, DataError::Dims { .. }));
     assert!(e.to_string().contains("Hopper-v5_trpo.npz"), "{e}");
 
-    let (paper, layout) =
-        Dataset::read_with_layout(&shared().join("cilo/Hopper-v3.npz")).unwrap();
+    let (paper, layout) = Dataset::read_with_layout(&shared().join("cilo/Hopper-v3.npz")).unwrap();
     assert_eq!(layout, Layout::Paper);
     assert_eq!(paper.summary.unwrap().kind, SummaryKind::Expert);
     assert!((paper.return_stats().unwrap().0 - 3760.69).abs() < 0.01);
@@ -114,7 +116,10 @@ fn good_arrays() -> Vec<(&'static str, NpyArray)> {
             "next_states",
             NpyArray::from_f64(vec![3, 2], vec![1., 1., 2., 2., 8., 8.]),
         ),
-        ("actions", NpyArray::from_f32(vec![3, 1], vec![0.1, 0.2, 0.3])),
+        (
+            "actions",
+            NpyArray::from_f32(vec![3, 1], vec![0.1, 0.2, 0.3]),
+        ),
         ("rewards", NpyArray::from_f32(vec![3], vec![1., 1., 1.])),
         (
             "episode_starts",
@@ -184,7 +189,15 @@ fn validation_errors_name_file_key_and_expectation() {
     });
     let e = Dataset::read(&p).unwrap_err();
     assert!(
-        matches!(e, DataError::NonFinite { key: "next_states", row: 1, col: 1, .. }),
+        matches!(
+            e,
+            DataError::NonFinite {
+                key: "next_states",
+                row: 1,
+                col: 1,
+                ..
+            }
+        ),
         "{e}"
     );
 
@@ -220,7 +233,10 @@ fn validation_errors_name_file_key_and_expectation() {
         set(a, "actions", NpyArray::from_bool(vec![3, 1], vec![true; 3]))
     });
     let e = Dataset::read(&p).unwrap_err().to_string();
-    assert!(e.contains("'actions'") && e.contains("float32 or float64"), "{e}");
+    assert!(
+        e.contains("'actions'") && e.contains("float32 or float64"),
+        "{e}"
+    );
 
     let p = write_variant(d, "unknown.npz", |a| a.retain(|(k, _)| *k == "states"));
     assert!(matches!(
@@ -235,7 +251,10 @@ fn validation_errors_name_file_key_and_expectation() {
     assert!(e.contains("cut.npz") && e.contains("zip"), "{e}");
     let p = d.join("text.npz");
     std::fs::write(&p, b"states,actions\n1,2\n").unwrap();
-    assert!(Dataset::read(&p).unwrap_err().to_string().contains("not a valid .npz"));
+    assert!(Dataset::read(&p)
+        .unwrap_err()
+        .to_string()
+        .contains("not a valid .npz"));
 }
 
 #[test]

@@ -21,9 +21,8 @@ fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 /// A .npy v1.0 file with the given header dict and data bytes.
 fn npy_bytes(dict: &str, data: &[u8]) -> Vec<u8> {
     let mut h = dict.to_string();
-    while (10 + h.len() + 1) % 64 != 0 {
-        h.push(' ');
-    }
+    let pad = (64 - (10 + h.len() + 1) % 64) % 64;
+    h.extend(std::iter::repeat_n(' ', pad));
     h.push('\n');
     let mut out = b"\x93NUMPY\x01\x00".to_vec();
     out.extend_from_slice(&(h.len() as u16).to_le_bytes());
@@ -86,7 +85,10 @@ fn reads_numpy_written_npz_stored_and_deflated() {
 fn npy_and_npz_round_trip_every_dtype() {
     let dir = tempfile::tempdir().unwrap();
     let arrays = [
-        NpyArray::from_f64(vec![2, 3], vec![1.5, -2.0, f64::MAX, f64::MIN_POSITIVE, 0.0, -0.0]),
+        NpyArray::from_f64(
+            vec![2, 3],
+            vec![1.5, -2.0, f64::MAX, f64::MIN_POSITIVE, 0.0, -0.0],
+        ),
         NpyArray::from_f32(vec![], vec![7.25]),
         NpyArray::from_bool(vec![3], vec![true, false, true]),
         NpyArray::from_i64(vec![1, 2], vec![i64::MIN, i64::MAX]),
@@ -263,10 +265,7 @@ fn refuses_bad_npz_files() {
 
     let whole = std::fs::read(fixture("plain.npz")).unwrap();
     let p = write_bytes(d, "cut.npz", &whole[..whole.len() / 2]);
-    assert!(matches!(
-        read_npz(&p).unwrap_err(),
-        IoError::NotZip { .. }
-    ));
+    assert!(matches!(read_npz(&p).unwrap_err(), IoError::NotZip { .. }));
 
     // A stored zip entry whose name climbs out of the archive.
     let p = d.join("evil.npz");

@@ -136,9 +136,31 @@ fn file_backed_adam_state_is_identical() {
         assert_eq!(la, lb);
     }
     for (p, q) in a.network().params().iter().zip(b.network().params()) {
-        assert_eq!(p.value, q.value, "{}", p.name);
+        assert!(p.value == q.value, "{} differs", p.name);
     }
     assert!(b.optimizer().resident_state_bytes() < a.optimizer().resident_state_bytes() / 100);
+    // Optimiser checkpoints: save from the file-backed one, restore into a fresh in-memory one,
+    // and both continue identically.
+    let opt_path = dir.join("d.adam.safetensors");
+    checkpoint::save_optimizer(b.optimizer(), &opt_path).unwrap();
+    let mut c = mk(StateStorage::Memory);
+    checkpoint::load_into(c.network_mut(), &{
+        let p = dir.join("d.safetensors");
+        checkpoint::save(b.network(), &p).unwrap();
+        p
+    })
+    .unwrap();
+    checkpoint::load_optimizer(c.optimizer_mut(), &opt_path).unwrap();
+    assert_eq!(c.optimizer().steps(), 3);
+    // The dropout stream is not part of the checkpoint: align it.
+    a.network_mut().reseed_dropout(42);
+    c.network_mut().reseed_dropout(42);
+    a.train_step(&x, &[1usize, 0, 1][..]).unwrap();
+    c.train_step(&x, &[1usize, 0, 1][..]).unwrap();
+    for (p, q) in a.network().params().iter().zip(c.network().params()) {
+        assert!(p.value == q.value, "{} differs after resume", p.name);
+    }
+    assert!(checkpoint::load_optimizer(c.optimizer_mut(), &dir.join("d.safetensors")).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -147,6 +147,9 @@ fn fast_tanh_is_accurate() {
     }
     assert!(worst < 2e-7, "worst tanh error {worst}");
     assert_eq!(ys[xs.len() - 9].to_bits(), 1e-30f32.to_bits());
+    let mut nan = [f32::NAN, 1.0];
+    <f32 as cilo::nn::Float>::tanh_in_place(&mut nan);
+    assert!(nan[0].is_nan());
 }
 
 #[test]
@@ -199,4 +202,79 @@ fn bad_inputs_are_errors_not_panics() {
         .evaluate(&[0.0f32; 4], 2, Targets::Classes(&[0, 1]), 1.0, &mut g)
         .is_err());
     assert!(Network::<f32>::new(NetConfig::policy(0, 2)).is_err());
+}
+
+#[test]
+fn f32_matmul_matches_naive_f64() {
+    use cilo::nn::matmul::matmul;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let shapes = [
+        (1, 5, 7),
+        (4, 512, 600),
+        (13, 33, 300),
+        (200, 70, 513),
+        (97, 31, 257),
+        (16, 40, 20),
+        (17, 3, 1),
+    ];
+    for &(m, n, k) in &shapes {
+        for ta in [false, true] {
+            for tb in [false, true] {
+                for acc in [false, true] {
+                    let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let c0: Vec<f32> = (0..m * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let mut c = c0.clone();
+                    matmul(&mut c, &a, &b, m, n, k, ta, tb, 0.5, acc);
+                    for i in 0..m {
+                        for j in 0..n {
+                            let mut s = 0.0f64;
+                            for p in 0..k {
+                                let av = if ta { a[p * m + i] } else { a[i * k + p] } as f64;
+                                let bv = if tb { b[j * k + p] } else { b[p * n + j] } as f64;
+                                s += av * bv;
+                            }
+                            let want = 0.5 * s + if acc { c0[i * n + j] as f64 } else { 0.0 };
+                            let got = c[i * n + j] as f64;
+                            assert!(
+                                (want - got).abs() < 1e-5 * (k as f64).sqrt().max(1.0),
+                                "m{m} n{n} k{k} ta{ta} tb{tb} acc{acc} ({i},{j}): {got} vs {want}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn folded_predict_matches_forward() {
+    // predict() folds the attention blocks and, above 16 rows, uses pre-packed weights.
+    let cfg = NetConfig::policy(9, 3).with_hidden(64).with_seed(12);
+    let mut net: Network<f32> = Network::new(cfg).unwrap();
+    for p in net.params_mut() {
+        if p.name.ends_with("gamma") {
+            p.value[0] = -0.6;
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for rows in [1usize, 5, 17, 40, 130] {
+        let x: Vec<f32> = (0..rows * 9).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let want = net.forward(&x, false).unwrap().to_vec();
+        let got = net.predict(&x).unwrap().to_vec();
+        for (a, b) in want.iter().zip(&got) {
+            assert!((a - b).abs() < 1e-5, "rows {rows}: {a} vs {b}");
+        }
+    }
+    // Changing a parameter invalidates the folded weights.
+    let x = vec![0.5f32; 9];
+    let before = net.predict(&x).unwrap().to_vec();
+    net.params_mut()[4].value[0] = 0.9;
+    let after = net.predict(&x).unwrap().to_vec();
+    assert_ne!(before, after);
+    let direct = net.forward(&x, false).unwrap().to_vec();
+    for (a, b) in direct.iter().zip(&after) {
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+    }
 }

@@ -14,6 +14,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: a short CILO run on InvertedPendulum-v5 with a built-in expert.
+    Demo(cmd::demo::Args),
+    /// Collect episodes of a policy (random, an SB3 zoo agent, a linear controller) into a .npz.
+    Collect(cmd::collect::Args),
     /// Train CILO (or a baseline) from expert states, or resume a run.
     Train(cmd::train::Args),
     /// Evaluate a run's policy: P and AER over fresh episodes.
@@ -32,6 +36,8 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => cmd::demo::run(args),
+        Command::Collect(args) => cmd::collect::run(args),
         Command::Train(args) => cmd::train::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Envs(args) => cmd::envs::run(args),

@@ -13,6 +13,13 @@
 //! numpy's numbers for the same seed. Actions are `f64`; Gymnasium computes the control cost in
 //! the action's dtype, so it equals ours exactly for `float64` actions.
 //!
+//! Building: MuJoCo comes from the PyPI wheel, unpacked into `vendor/mujoco` by
+//! `scripts/setup --lib`, which the build runs by itself when the library is missing (through
+//! `tools/pkg-config`, which `.cargo/config.toml` sets as `PKG_CONFIG`, and through `build.rs`).
+//! The build copies the library next to the binaries and links them with the rpath
+//! `$ORIGIN:$ORIGIN/..`, so they run without `LD_LIBRARY_PATH`. `scripts/setup` (no argument)
+//! also makes the Python venv that `tests/parity.rs` needs.
+//!
 //! ```no_run
 //! let mut env = envs::make("Hopper-v5").unwrap();
 //! let mut obs = env.reset(Some(0));
@@ -26,6 +33,7 @@
 pub mod bench;
 mod env;
 mod error;
+mod gym_env;
 mod params;
 mod registry;
 mod replay;
@@ -39,4 +47,4 @@ pub use error::EnvError;
 pub use registry::{ids, make, registry, EnvInfo};
 pub use replay::{replay, Replay};
 pub use space::BoxSpace;
-pub use vec_env::{VecEnv, VecStep};
+pub use vec_env::{VecEnv, VecStep, CHUNKS_PER_THREAD};

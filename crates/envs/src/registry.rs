@@ -1,6 +1,6 @@
 //! The registry: env ids, their models and defaults, and [`make`].
 
-use crate::env::{Common, GymEnv, Task};
+use crate::gym_env::{Common, GymEnv, Task};
 use crate::params::{def, describe, ParamDef, Params, Value};
 use crate::sim::Sim;
 use crate::tasks::{ant, half_cheetah, hopper, inverted_pendulum, swimmer, walker2d};

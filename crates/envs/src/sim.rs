@@ -2,6 +2,7 @@
 //! Gymnasium `MujocoEnv` base class performs.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use mujoco_rs::prelude::{MjData, MjLogMessage, MjModel, MjtLogLevel};
@@ -52,15 +53,20 @@ fn quiet_mujoco_log() {
         if !serious || subject.contains("settotalmass") {
             return;
         }
+        // Unstable simulations warn at every step; show the first few only.
+        static SHOWN: AtomicUsize = AtomicUsize::new(0);
+        let n = SHOWN.fetch_add(1, Ordering::Relaxed);
+        if n == 10 {
+            eprintln!("MuJoCo: further warnings are not shown");
+        }
+        if n >= 10 {
+            return;
+        }
         match message.body() {
-            Some(body) if !body.is_empty() => {
-                eprintln!("MuJoCo {level:?}: {subject}\n{body}")
-            }
+            Some(body) if !body.is_empty() => eprintln!("MuJoCo {level:?}: {subject}\n{body}"),
             _ => eprintln!("MuJoCo {level:?}: {subject}"),
         }
     }
-    // SAFETY: called once, inside the model cache's initialisation, before this crate loads
-    // any model or steps any simulation (no other code of the workspace uses MuJoCo).
     // The handler enables every info topic; switch them off again (informational messages
     // such as compile timings cost time and are dropped anyway).
     unsafe {

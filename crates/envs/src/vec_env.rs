@@ -21,9 +21,13 @@ pub struct VecStep {
     pub final_obs: Vec<f64>,
 }
 
+/// How many contiguous runs of copies each thread gets per step (rayon balances them).
+pub const CHUNKS_PER_THREAD: usize = 4;
+
 /// N copies of one env with automatic reset: when a copy's episode ends it is reset (continuing
 /// its own noise generator) within the same step. Copy `i` is seeded with `seed + i` by
-/// [`VecEnv::reset`]. The copies are split into one contiguous chunk per thread.
+/// [`VecEnv::reset`]. The copies are split into a few contiguous chunks per thread
+/// ([`CHUNKS_PER_THREAD`]), so that a thread that the OS delays does not hold up the others.
 pub struct VecEnv {
     envs: Vec<Box<dyn Env>>,
     pool: Option<rayon::ThreadPool>,
@@ -71,7 +75,7 @@ impl VecEnv {
                 truncated: vec![false; n],
                 final_obs: vec![0.0; n * obs_dim],
             },
-            chunk: n.div_ceil(threads),
+            chunk: n.div_ceil(threads * CHUNKS_PER_THREAD),
             envs,
             pool,
             obs_dim,
@@ -102,6 +106,16 @@ impl VecEnv {
     /// The copies.
     pub fn envs(&self) -> &[Box<dyn Env>] {
         &self.envs
+    }
+
+    /// The copies, mutably (e.g. to put one into a given state with [`Env::reset_to_state`]).
+    pub fn envs_mut(&mut self) -> &mut [Box<dyn Env>] {
+        &mut self.envs
+    }
+
+    /// The observations `(N, d)` as of the last reset or step.
+    pub fn obs(&self) -> &[f64] {
+        &self.out.obs
     }
 
     /// Resets every copy (copy `i` with seed `seed + i` when a seed is given) and returns the

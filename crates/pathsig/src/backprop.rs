@@ -5,7 +5,9 @@ use crate::error::SigError;
 use crate::kernel::{self, Workspace};
 use crate::layout::{check_batch, check_finite, check_path, Layout};
 use crate::scalar::Scalar;
-use crate::tensor::{chen_product, segment_signature};
+use crate::tensor::{
+    chen_product_unchecked as chen_product, segment_signature_unchecked as segment_signature,
+};
 use rayon::prelude::*;
 
 /// Above this many elements (`n * sig_length`) the prefix signatures are not stored but
@@ -78,7 +80,13 @@ fn backprop_one<T: Scalar>(lay: &Layout, deriv: &[T], path: &[T], n: usize) -> V
         prefixes.extend_from_slice(&s);
     }
     for t in 1..n {
-        kernel::extend(lay, &mut ws, &mut s, &path[(t - 1) * d..t * d], &path[t * d..(t + 1) * d]);
+        kernel::extend(
+            lay,
+            &mut ws,
+            &mut s,
+            &path[(t - 1) * d..t * d],
+            &path[t * d..(t + 1) * d],
+        );
         if store {
             prefixes.extend_from_slice(&s);
         }

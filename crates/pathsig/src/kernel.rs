@@ -14,6 +14,7 @@
 //! vectorises well for any `d`. [`Workspace`] holds the permutation to and from the public
 //! (iisignature) order.
 
+use crate::aligned::AlignedBuf;
 use crate::layout::Layout;
 use crate::scalar::Scalar;
 
@@ -34,12 +35,14 @@ pub(crate) struct Workspace<T> {
     chunk: usize,
     /// Increments of the current chunk, `(chunk, d)`.
     h: Vec<T>,
-    /// Rows `Q_t` of the current chunk, `(chunk, d^{k-1})`.
-    q: Vec<T>,
+    /// Rows `Q_t` of the current chunk, `(chunk, qs)`: row stride `qs >= d^{k-1}` is a whole
+    /// number of cache lines.
+    q: AlignedBuf<T>,
+    qs: usize,
     /// Horner scratch, three buffers of `d^{k-1}` elements.
-    a: Vec<T>,
-    b: Vec<T>,
-    tmp: Vec<T>,
+    a: AlignedBuf<T>,
+    b: AlignedBuf<T>,
+    tmp: AlignedBuf<T>,
     /// A signature in internal order (for the public-order entry points).
     internal: Vec<T>,
     /// Number of rows filled in the current chunk.
@@ -76,6 +79,8 @@ impl<T: Scalar> Workspace<T> {
         let k = lay.depth;
         let m = if k >= 2 { d.pow((k - 1) as u32) } else { 1 };
         let chunk = (Q_TARGET_ELEMS / m).clamp(CHUNK_MIN, CHUNK_MAX);
+        let line = 64 / std::mem::size_of::<T>();
+        let qs = m.div_ceil(line) * line;
         Self {
             perm: internal_permutation(lay),
             recip: (0..=k)
@@ -83,10 +88,11 @@ impl<T: Scalar> Workspace<T> {
                 .collect(),
             chunk,
             h: vec![T::ZERO; chunk * d],
-            q: if k >= 2 { vec![T::ZERO; chunk * m] } else { Vec::new() },
-            a: vec![T::ZERO; m],
-            b: vec![T::ZERO; m],
-            tmp: vec![T::ZERO; m],
+            q: AlignedBuf::zeros(if k >= 2 { chunk * qs } else { 0 }),
+            qs,
+            a: AlignedBuf::zeros(m),
+            b: AlignedBuf::zeros(m),
+            tmp: AlignedBuf::zeros(m),
             internal: vec![T::ZERO; lay.len()],
             rows: 0,
         }
@@ -142,7 +148,14 @@ fn outer_acc<T: Scalar>(out: &mut [T], s: &[T], a: &[T], tmp: &mut [T], h: &[T])
 /// `a = h / m` (level 1) and for `i = 1..=top` sets `a = (S^i + a) (x) h / (m - i)`, leaving a
 /// level `top + 1` tensor in `ws.a`.
 #[inline(always)]
-fn horner<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &[T], h: &[T], m: usize, top: usize) {
+fn horner<T: Scalar>(
+    lay: &Layout,
+    ws: &mut Workspace<T>,
+    sig: &[T],
+    h: &[T],
+    m: usize,
+    top: usize,
+) {
     let c0 = ws.recip[m];
     for (a, &x) in ws.a.iter_mut().zip(h) {
         *a = x * c0;
@@ -150,7 +163,14 @@ fn horner<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &[T], h: &[T], m:
     for i in 1..=top {
         let si = &sig[lay.offsets[i - 1]..lay.offsets[i]];
         let out_len = si.len() * lay.d;
-        outer_into(&mut ws.b[..out_len], si, &ws.a, &mut ws.tmp, h, ws.recip[m - i]);
+        outer_into(
+            &mut ws.b[..out_len],
+            si,
+            &ws.a,
+            &mut ws.tmp,
+            h,
+            ws.recip[m - i],
+        );
         std::mem::swap(&mut ws.a, &mut ws.b);
     }
 }
@@ -170,12 +190,32 @@ fn step<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T], row: usiz
         hvec.extend_from_slice(&ws.h[row * d..(row + 1) * d]);
         &hvec
     };
-    // Q_t = S^{k-1} + (Horner part of level k).
-    horner(lay, ws, sig, h, k, k - 2);
+    // Q_t = S^{k-1} + (S^{k-2} + a) (x) h / 2 with `a` from Horner's rule; the last product
+    // is fused with the sum.
     let sk1 = &sig[lay.offsets[k - 2]..lay.offsets[k - 1]];
     let m = sk1.len();
-    for ((qv, &s), &a) in ws.q[row * m..(row + 1) * m].iter_mut().zip(sk1).zip(&ws.a) {
-        *qv = s + a;
+    let qs = ws.qs;
+    if k == 2 {
+        let c = ws.recip[2];
+        for ((qv, &s), &x) in ws.q[row * qs..row * qs + m].iter_mut().zip(sk1).zip(h) {
+            *qv = s + x * c;
+        }
+    } else {
+        horner(lay, ws, sig, h, k, k - 3);
+        let sk2 = &sig[lay.offsets[k - 3]..lay.offsets[k - 2]];
+        let len = sk2.len();
+        let c = ws.recip[2];
+        let tmp = &mut ws.tmp[..len];
+        for ((t, &x), &y) in tmp.iter_mut().zip(sk2).zip(&ws.a[..len]) {
+            *t = x + y;
+        }
+        let q = &mut ws.q[row * qs..row * qs + m];
+        for ((qrow, srow), &hj) in q.chunks_exact_mut(len).zip(sk1.chunks_exact(len)).zip(h) {
+            let f = hj * c;
+            for ((qv, &s), &t) in qrow.iter_mut().zip(srow).zip(tmp.iter()) {
+                *qv = s + t * f;
+            }
+        }
     }
     // Levels k-1 down to 2, in place.
     for lev in (2..k).rev() {
@@ -191,7 +231,8 @@ fn step<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T], row: usiz
 }
 
 /// Adds the top level of the filled rows of the chunk and empties it.
-fn flush<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T]) {
+#[inline(always)]
+fn flush<T: Scalar, const AVX512: bool>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T]) {
     let rows = ws.rows;
     if rows == 0 {
         return;
@@ -200,13 +241,20 @@ fn flush<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T]) {
     let k = lay.depth;
     let m = lay.offsets[k - 1] - lay.offsets[k - 2];
     let top = &mut sig[lay.offsets[k - 1]..];
-    // Internal order: top[j*m + w] += sum_t h[t, j] q[t, w].
-    T::gemm_acc(d, rows, m, &ws.h, (1, d), &ws.q, (m, 1), top, (m, 1));
+    // Internal order: top[j*m + w] += sum_t h[t, j] q[t, w]. With AVX-512, a register-blocked
+    // kernel (faster here than a general GEMM for these thin shapes); else `matrixmultiply`.
+    if AVX512 {
+        // SAFETY: `AVX512` is only true inside `simd::run_avx512`, which runs only on CPUs with
+        // avx512f; slice shapes are asserted inside.
+        unsafe { T::top_update_avx512(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
+    } else {
+        T::gemm_acc(d, rows, m, &ws.h, (1, d), &ws.q, (ws.qs, 1), top, (m, 1));
+    }
     ws.rows = 0;
 }
 
 #[inline(always)]
-fn run_chunks<T: Scalar>(
+fn run_chunks<T: Scalar, const AVX512: bool>(
     lay: &Layout,
     ws: &mut Workspace<T>,
     sig: &mut [T],
@@ -224,11 +272,11 @@ fn run_chunks<T: Scalar>(
         step(lay, ws, sig, r);
         ws.rows += 1;
         if ws.rows == ws.chunk {
-            flush(lay, ws, sig);
+            flush::<T, AVX512>(lay, ws, sig);
         }
         prev = p;
     }
-    flush(lay, ws, sig);
+    flush::<T, AVX512>(lay, ws, sig);
 }
 
 /// Folds the segments `start -> points[0] -> points[1] -> ...` into `sig`, which is in
@@ -265,7 +313,7 @@ pub(crate) fn extend_internal<T: Scalar>(
             return;
         }
     }
-    run_chunks(lay, ws, sig, start, points);
+    run_chunks::<T, false>(lay, ws, sig, start, points);
 }
 
 /// [`extend_internal`] on a signature in public order.
@@ -295,7 +343,8 @@ pub(crate) mod simd {
 
     /// True if the CPU has the AVX-512 features used by [`run_avx512`].
     pub(crate) fn has_avx512() -> bool {
-        std::arch::is_x86_feature_detected!("avx512f")
+        crate::simd_level::allowed() >= 2
+            && std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
             && std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("fma")
@@ -303,7 +352,9 @@ pub(crate) mod simd {
 
     /// True if the CPU has the AVX2 features used by [`run_avx2`].
     pub(crate) fn has_avx2() -> bool {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        crate::simd_level::allowed() >= 1
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
     }
 
     /// The kernel compiled with AVX-512.
@@ -318,7 +369,7 @@ pub(crate) mod simd {
         start: &[T],
         points: &[T],
     ) {
-        run_chunks(lay, ws, sig, start, points)
+        run_chunks::<T, true>(lay, ws, sig, start, points)
     }
 
     /// The kernel compiled with AVX2.
@@ -333,6 +384,6 @@ pub(crate) mod simd {
         start: &[T],
         points: &[T],
     ) {
-        run_chunks(lay, ws, sig, start, points)
+        run_chunks::<T, false>(lay, ws, sig, start, points)
     }
 }

@@ -29,7 +29,7 @@ pub(crate) fn use_lanes<T>(lay: &Layout, batch: usize) -> bool {
 
 /// What the lane kernel's outer product does with its destination.
 #[derive(Clone, Copy)]
-pub(crate) enum OuterMode<'a, T> {
+pub enum OuterMode<'a, T> {
     /// `out = t * f`.
     Set,
     /// `out += t * f`.
@@ -48,6 +48,7 @@ macro_rules! lane_outer_avx512 {
         /// The CPU must support avx512f (the slice shapes are asserted).
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx512f")]
+        #[inline]
         pub(crate) unsafe fn $name(
             out: &mut [$t],
             s: &[$t],
@@ -97,6 +98,7 @@ macro_rules! lane_flush_avx512 {
         /// The CPU must support avx512f (the slice shapes are asserted).
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx512f")]
+        #[inline]
         pub(crate) unsafe fn $name(top: &mut [$t], q: &[$t], h: &[$t], rows: usize, d: usize) {
             use std::arch::x86_64::*;
             const N: usize = $lanes;
@@ -132,15 +134,47 @@ macro_rules! lane_flush_avx512 {
     };
 }
 
-lane_flush_avx512!(lane_flush_avx512_f64, f64, 8, __m512d, _mm512_setzero_pd, _mm512_loadu_pd,
-    _mm512_storeu_pd, _mm512_fmadd_pd);
-lane_flush_avx512!(lane_flush_avx512_f32, f32, 16, __m512, _mm512_setzero_ps, _mm512_loadu_ps,
-    _mm512_storeu_ps, _mm512_fmadd_ps);
+lane_flush_avx512!(
+    lane_flush_avx512_f64,
+    f64,
+    8,
+    __m512d,
+    _mm512_setzero_pd,
+    _mm512_loadu_pd,
+    _mm512_storeu_pd,
+    _mm512_fmadd_pd
+);
+lane_flush_avx512!(
+    lane_flush_avx512_f32,
+    f32,
+    16,
+    __m512,
+    _mm512_setzero_ps,
+    _mm512_loadu_ps,
+    _mm512_storeu_ps,
+    _mm512_fmadd_ps
+);
 
-lane_outer_avx512!(lane_outer_avx512_f64, f64, 8, _mm512_loadu_pd, _mm512_storeu_pd,
-    _mm512_add_pd, _mm512_mul_pd, _mm512_fmadd_pd);
-lane_outer_avx512!(lane_outer_avx512_f32, f32, 16, _mm512_loadu_ps, _mm512_storeu_ps,
-    _mm512_add_ps, _mm512_mul_ps, _mm512_fmadd_ps);
+lane_outer_avx512!(
+    lane_outer_avx512_f64,
+    f64,
+    8,
+    _mm512_loadu_pd,
+    _mm512_storeu_pd,
+    _mm512_add_pd,
+    _mm512_mul_pd,
+    _mm512_fmadd_pd
+);
+lane_outer_avx512!(
+    lane_outer_avx512_f32,
+    f32,
+    16,
+    _mm512_loadu_ps,
+    _mm512_storeu_ps,
+    _mm512_add_ps,
+    _mm512_mul_ps,
+    _mm512_fmadd_ps
+);
 
 /// Scratch and state for one group of `N` paths. Every buffer is flat: element `e` of a
 /// tensor occupies `[e * N, (e + 1) * N)`, one value per lane.
@@ -215,17 +249,59 @@ fn outer<T: Scalar, const N: usize, const AVX512: bool>(
     }
 }
 
+/// The dimension and depth, as compile-time constants when `D` and `K` are non-zero (so that
+/// every loop bound and level offset is known to the compiler), else read from the layout.
+#[derive(Clone, Copy)]
+pub(crate) struct Dims<'a, const D: usize, const K: usize> {
+    lay: &'a Layout,
+}
+
+impl<const D: usize, const K: usize> Dims<'_, D, K> {
+    #[inline(always)]
+    fn d(&self) -> usize {
+        if D > 0 {
+            D
+        } else {
+            self.lay.d
+        }
+    }
+
+    #[inline(always)]
+    fn k(&self) -> usize {
+        if K > 0 {
+            K
+        } else {
+            self.lay.depth
+        }
+    }
+
+    /// Start of level `i + 1` (end of level `i`).
+    #[inline(always)]
+    fn off(&self, i: usize) -> usize {
+        if D > 0 {
+            let (mut o, mut p) = (0, 1);
+            for _ in 0..i {
+                p *= D;
+                o += p;
+            }
+            o
+        } else {
+            self.lay.offsets[i]
+        }
+    }
+}
+
 /// Horner's rule for level `m` up to its last factor (see [`crate::kernel`]): leaves a level
 /// `top + 1` tensor in `ws.a`, for the segment in row `row` of `ws.hs`.
 #[inline(always)]
-fn horner<T: Scalar, const N: usize, const AVX512: bool>(
-    lay: &Layout,
+fn horner<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+    lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     row: usize,
     m: usize,
     top: usize,
 ) {
-    let d = lay.d;
+    let d = lay.d();
     let h = &ws.hs[row * d * N..(row + 1) * d * N];
     let c0 = ws.recip[m];
     for (a, &x) in ws.a[..d * N].iter_mut().zip(h) {
@@ -236,9 +312,16 @@ fn horner<T: Scalar, const N: usize, const AVX512: bool>(
         for (hc, &x) in ws.hc.iter_mut().zip(h) {
             *hc = x * c;
         }
-        let si = &ws.sig[lay.offsets[i - 1] * N..lay.offsets[i] * N];
+        let si = &ws.sig[lay.off(i - 1) * N..lay.off(i) * N];
         let out_len = si.len() * d;
-        outer::<T, N, AVX512>(&mut ws.b[..out_len], si, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Set);
+        outer::<T, N, AVX512>(
+            &mut ws.b[..out_len],
+            si,
+            &ws.a,
+            &mut ws.tmp,
+            &ws.hc,
+            OuterMode::Set,
+        );
         std::mem::swap(&mut ws.a, &mut ws.b);
     }
 }
@@ -246,17 +329,17 @@ fn horner<T: Scalar, const N: usize, const AVX512: bool>(
 /// One segment (increments in row `row` of `ws.hs`) for all lanes: stores `Q_t` in row `row`
 /// of `ws.qs` and updates levels `1..k` in place.
 #[inline(always)]
-fn step<T: Scalar, const N: usize, const AVX512: bool>(
-    lay: &Layout,
+fn step<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+    lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     row: usize,
 ) {
-    let d = lay.d;
-    let k = lay.depth;
+    let d = lay.d();
+    let k = lay.k();
     // Q_t = S^{k-1} + (S^{k-2} + a) (x) h / 2, the last Horner step fused with the sum.
-    let ml = lay.offsets[k - 1] - lay.offsets[k - 2];
+    let ml = lay.off(k - 1) - lay.off(k - 2);
     let q = &mut ws.qs[row * ml * N..(row + 1) * ml * N];
-    let sk1 = &ws.sig[lay.offsets[k - 2] * N..lay.offsets[k - 1] * N];
+    let sk1 = &ws.sig[lay.off(k - 2) * N..lay.off(k - 1) * N];
     if k == 2 {
         let h = &ws.hs[row * d * N..(row + 1) * d * N];
         let c = ws.recip[2];
@@ -264,22 +347,22 @@ fn step<T: Scalar, const N: usize, const AVX512: bool>(
             *q = x + y * c;
         }
     } else {
-        horner::<T, N, AVX512>(lay, ws, row, k, k - 3);
+        horner::<T, N, AVX512, D, K>(lay, ws, row, k, k - 3);
         let h = &ws.hs[row * d * N..(row + 1) * d * N];
         let c = ws.recip[2];
         for (hc, &x) in ws.hc.iter_mut().zip(h) {
             *hc = x * c;
         }
         let q = &mut ws.qs[row * ml * N..(row + 1) * ml * N];
-        let sk1 = &ws.sig[lay.offsets[k - 2] * N..lay.offsets[k - 1] * N];
-        let sk2 = &ws.sig[lay.offsets[k - 3] * N..lay.offsets[k - 2] * N];
+        let sk1 = &ws.sig[lay.off(k - 2) * N..lay.off(k - 1) * N];
+        let sk2 = &ws.sig[lay.off(k - 3) * N..lay.off(k - 2) * N];
         outer::<T, N, AVX512>(q, sk2, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Base(sk1));
     }
     for m in (2..k).rev() {
-        horner::<T, N, AVX512>(lay, ws, row, m, m - 2);
+        horner::<T, N, AVX512, D, K>(lay, ws, row, m, m - 2);
         let h = &ws.hs[row * d * N..(row + 1) * d * N];
-        let (lo, hi) = ws.sig.split_at_mut(lay.offsets[m - 1] * N);
-        let prev = &lo[lay.offsets[m - 2] * N..];
+        let (lo, hi) = ws.sig.split_at_mut(lay.off(m - 1) * N);
+        let prev = &lo[lay.off(m - 2) * N..];
         let cur = &mut hi[..prev.len() * d];
         outer::<T, N, AVX512>(cur, prev, &ws.a, &mut ws.tmp, h, OuterMode::Acc);
     }
@@ -291,14 +374,14 @@ fn step<T: Scalar, const N: usize, const AVX512: bool>(
 
 /// Adds `sum_t Q_t (x) h_t` over the first `rows` rows of the chunk to the top level.
 #[inline(always)]
-fn flush<T: Scalar, const N: usize, const AVX512: bool>(
-    lay: &Layout,
+fn flush<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+    lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     rows: usize,
 ) {
-    let d = lay.d;
-    let k = lay.depth;
-    let top = &mut ws.sig[lay.offsets[k - 1] * N..];
+    let d = lay.d();
+    let k = lay.k();
+    let top = &mut ws.sig[lay.off(k - 1) * N..];
     if AVX512 {
         // SAFETY: as in `outer`; shapes are asserted inside.
         unsafe { T::lane_flush_avx512(top, &ws.qs, &ws.hs, rows, d) };
@@ -319,29 +402,60 @@ fn flush<T: Scalar, const N: usize, const AVX512: bool>(
 }
 
 #[inline(always)]
-fn run_group_impl<T: Scalar, const N: usize, const AVX512: bool>(
+fn run_group_impl<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+    lay: Dims<'_, D, K>,
+    ws: &mut LaneWorkspace<T, N>,
+    paths: &[&[T]; N],
+    n: usize,
+) {
+    let d = lay.d();
+    ws.sig.iter_mut().for_each(|x| *x = T::ZERO);
+    let mut rows = 0;
+    for t in 1..n {
+        let dst = &mut ws.hs[rows * d * N..(rows + 1) * d * N];
+        for (l, p) in paths.iter().enumerate() {
+            let prev = &p[(t - 1) * d..t * d];
+            let cur = &p[t * d..(t + 1) * d];
+            for ((x, &c), &q) in dst[l..].iter_mut().step_by(N).zip(cur).zip(prev) {
+                *x = c - q;
+            }
+        }
+        step::<T, N, AVX512, D, K>(lay, ws, rows);
+        rows += 1;
+        if rows == LANE_CHUNK {
+            flush::<T, N, AVX512, D, K>(lay, ws, rows);
+            rows = 0;
+        }
+    }
+    flush::<T, N, AVX512, D, K>(lay, ws, rows);
+}
+
+/// [`run_group_impl`] with the dimension and depth as constants for common small shapes.
+#[inline(always)]
+fn run_group_dims<T: Scalar, const N: usize, const AVX512: bool>(
     lay: &Layout,
     ws: &mut LaneWorkspace<T, N>,
     paths: &[&[T]; N],
     n: usize,
 ) {
-    let d = lay.d;
-    ws.sig.iter_mut().for_each(|x| *x = T::ZERO);
-    let mut rows = 0;
-    for t in 1..n {
-        for j in 0..d {
-            for l in 0..N {
-                ws.hs[(rows * d + j) * N + l] = paths[l][t * d + j] - paths[l][(t - 1) * d + j];
+    macro_rules! shapes {
+        ($(($d:literal, $k:literal)),*) => {
+            match (lay.d, lay.depth) {
+                $(($d, $k) => run_group_impl::<T, N, AVX512, $d, $k>(Dims { lay }, ws, paths, n),)*
+                _ => run_group_impl::<T, N, AVX512, 0, 0>(Dims { lay }, ws, paths, n),
             }
-        }
-        step::<T, N, AVX512>(lay, ws, rows);
-        rows += 1;
-        if rows == LANE_CHUNK {
-            flush::<T, N, AVX512>(lay, ws, rows);
-            rows = 0;
-        }
+        };
     }
-    flush::<T, N, AVX512>(lay, ws, rows);
+    shapes!(
+        (2, 4),
+        (2, 5),
+        (3, 3),
+        (3, 4),
+        (4, 3),
+        (4, 4),
+        (5, 3),
+        (6, 3)
+    );
 }
 
 /// Signatures of `N` paths of `n` points each; writes path `l`'s signature (public order)
@@ -363,11 +477,11 @@ pub(crate) fn run_group<T: Scalar, const N: usize>(
             // SAFETY: the CPU supports every feature `run_group_avx2` is compiled for.
             unsafe { run_group_avx2(lay, ws, paths, n) };
         } else {
-            run_group_impl::<T, N, false>(lay, ws, paths, n);
+            run_group_dims::<T, N, false>(lay, ws, paths, n);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    run_group_impl::<T, N, false>(lay, ws, paths, n);
+    run_group_dims::<T, N, false>(lay, ws, paths, n);
     for (l, o) in out.iter_mut().enumerate() {
         for (x, &p) in o.iter_mut().zip(&ws.perm) {
             *x = ws.sig[p * N + l];
@@ -387,7 +501,7 @@ unsafe fn run_group_avx512<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_impl::<T, N, true>(lay, ws, paths, n)
+    run_group_dims::<T, N, true>(lay, ws, paths, n)
 }
 
 /// The lane kernel compiled with AVX2.
@@ -402,5 +516,5 @@ unsafe fn run_group_avx2<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_impl::<T, N, false>(lay, ws, paths, n)
+    run_group_dims::<T, N, false>(lay, ws, paths, n)
 }

@@ -74,11 +74,14 @@ impl Layout {
 
 /// Allocates a zeroed buffer, reporting allocation failure as [`SigError::TooLarge`].
 pub(crate) fn zeros<T: Scalar>(len: usize, d: usize, depth: usize) -> Result<Vec<T>, SigError> {
-    let mut v = Vec::new();
-    v.try_reserve_exact(len)
+    // Probe with a fallible reservation (which touches no pages), then allocate with
+    // `vec!`, which for zeros asks the allocator for zeroed memory instead of writing it.
+    let mut probe: Vec<T> = Vec::new();
+    probe
+        .try_reserve_exact(len)
         .map_err(|_| SigError::TooLarge { d, depth })?;
-    v.resize(len, T::ZERO);
-    Ok(v)
+    drop(probe);
+    Ok(vec![T::ZERO; len])
 }
 
 /// Checks that every value is finite.
@@ -94,7 +97,7 @@ pub(crate) fn check_path<T: Scalar>(path: &[T], d: usize) -> Result<usize, SigEr
     if d == 0 {
         return Err(SigError::ZeroDimension);
     }
-    if path.len() % d != 0 {
+    if !path.len().is_multiple_of(d) {
         return Err(SigError::RaggedPath { len: path.len(), d });
     }
     let n = path.len() / d;
@@ -106,16 +109,26 @@ pub(crate) fn check_path<T: Scalar>(path: &[T], d: usize) -> Result<usize, SigEr
 }
 
 /// Checks a batch buffer `(batch, n, d)` and returns `n`.
-pub(crate) fn check_batch<T: Scalar>(paths: &[T], batch: usize, d: usize) -> Result<usize, SigError> {
+pub(crate) fn check_batch<T: Scalar>(
+    paths: &[T],
+    batch: usize,
+    d: usize,
+) -> Result<usize, SigError> {
     if d == 0 {
         return Err(SigError::ZeroDimension);
     }
     if batch == 0 {
         return Err(SigError::EmptyBatch);
     }
-    let per = batch.checked_mul(d).ok_or(SigError::RaggedPath { len: paths.len(), d })?;
-    if paths.len() % per != 0 {
-        return Err(SigError::RaggedPath { len: paths.len(), d });
+    let per = batch.checked_mul(d).ok_or(SigError::RaggedPath {
+        len: paths.len(),
+        d,
+    })?;
+    if !paths.len().is_multiple_of(per) {
+        return Err(SigError::RaggedPath {
+            len: paths.len(),
+            d,
+        });
     }
     let n = paths.len() / per;
     if n == 0 {

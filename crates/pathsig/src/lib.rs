@@ -11,12 +11,25 @@
 //!   and expanded in the tensor algebra;
 //! * [`sig_backprop`]: the gradient of a scalar function of the signature w.r.t. the path.
 //!
+//! # How it is computed
+//! Chen's identity, one segment at a time, in place (highest level first, Horner's rule).
+//! Nearly all the arithmetic is the top level; it is accumulated over chunks of segments as
+//! one small matrix product per chunk (see the `kernel` module), with a register-blocked
+//! AVX-512 kernel, or `matrixmultiply`'s GEMM without AVX-512. For batches of small
+//! signatures (at most 512 numbers, e.g. `d = 4`, depth 4) a lane kernel computes 8 (`f64`)
+//! or 16 (`f32`) paths at once, one per SIMD lane. SIMD code is chosen at run time
+//! (AVX-512, AVX2, or portable), so binaries stay portable; [`set_max_simd_level`] caps it.
+//! The only `unsafe` code is the `std::arch` intrinsics, the `#[target_feature]` entry
+//! points and the call into `matrixmultiply`, each with its safety argument.
+//!
 //! ```
 //! // Seed example: the points (5 + t, (5 + t)^2), t = 1..10, to depth 2.
 //! let path: Vec<f64> = (1..=10).flat_map(|t| { let x = 5.0 + t as f64; [x, x * x] }).collect();
 //! let s = pathsig::signature(&path, 2, 2).unwrap();
 //! assert_eq!(s, vec![9.0, 189.0, 40.5, 970.5, 730.5, 17860.5]);
 //! ```
+
+#![warn(missing_docs)]
 
 mod aligned;
 mod backprop;
@@ -27,15 +40,18 @@ mod layout;
 mod logsig;
 mod lyndon;
 mod scalar;
+mod simd_level;
 mod stream;
 mod tensor;
+mod topgemm;
 
 pub use backprop::{sig_backprop, sig_backprop_batch};
 pub use error::SigError;
 pub use layout::{sig_length, Layout};
 pub use logsig::LogSigBasis;
-pub use lyndon::{lyndon_words, logsig_length};
+pub use lyndon::{logsig_length, lyndon_words};
 pub use scalar::Scalar;
+pub use simd_level::{set_max_simd_level, SimdLevel};
 pub use stream::{sig_combine, Signature};
 pub use tensor::{chen_product, group_inverse, segment_signature, tensor_log};
 
@@ -69,7 +85,9 @@ pub fn signature_batch<T: Scalar>(
     let lay = Layout::new(d, depth)?;
     let n = check_batch(paths, batch, d)?;
     let len = lay.len();
-    let total = len.checked_mul(batch).ok_or(SigError::TooLarge { d, depth })?;
+    let total = len
+        .checked_mul(batch)
+        .ok_or(SigError::TooLarge { d, depth })?;
     let mut out = zeros(total, d, depth)?;
     if lanes::use_lanes::<T>(&lay, batch) {
         match lanes::lanes::<T>() {
@@ -103,7 +121,8 @@ fn batch_lanes<T: Scalar, const N: usize>(lay: &Layout, paths: &[T], n: usize, o
             || lanes::LaneWorkspace::<T, N>::new(lay),
             |ws, (o, p)| {
                 let group: Vec<&[T]> = p.chunks(n * d).collect();
-                let lane_paths: [&[T]; N] = std::array::from_fn(|l| *group.get(l).unwrap_or(&group[0]));
+                let lane_paths: [&[T]; N] =
+                    std::array::from_fn(|l| *group.get(l).unwrap_or(&group[0]));
                 let mut outs: Vec<&mut [T]> = o.chunks_mut(len).collect();
                 lanes::run_group(lay, ws, &lane_paths, n, &mut outs);
             },

@@ -5,7 +5,7 @@ use crate::error::SigError;
 use crate::layout::{check_batch, check_finite, check_path, Layout};
 use crate::lyndon::{bracket_expansions, lyndon_words, word_index, Sparse};
 use crate::scalar::Scalar;
-use crate::tensor::tensor_log;
+use crate::tensor::tensor_log_unchecked as tensor_log;
 use rayon::prelude::*;
 
 /// The Lyndon basis of the free Lie algebra truncated at `depth` over `d` letters, prepared
@@ -163,10 +163,8 @@ impl LogSigBasis {
     ) -> Result<Vec<T>, SigError> {
         self.check_dim(d)?;
         let n = check_batch(paths, batch, d)?;
-        let rows: Result<Vec<Vec<T>>, SigError> = paths
-            .par_chunks(n * d)
-            .map(|p| self.logsig(p, d))
-            .collect();
+        let rows: Result<Vec<Vec<T>>, SigError> =
+            paths.par_chunks(n * d).map(|p| self.logsig(p, d)).collect();
         Ok(rows?.concat())
     }
 }

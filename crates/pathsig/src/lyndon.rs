@@ -54,9 +54,9 @@ fn mobius(mut n: usize) -> i64 {
     let mut r = 1;
     let mut p = 2;
     while p * p <= n {
-        if n % p == 0 {
+        if n.is_multiple_of(p) {
             n /= p;
-            if n % p == 0 {
+            if n.is_multiple_of(p) {
                 return 0;
             }
             r = -r;
@@ -108,7 +108,11 @@ pub(crate) fn bracket_expansions(words: &[Vec<usize>], d: usize) -> Vec<Sparse> 
     out
 }
 
-fn expand(w: &[usize], d: usize, memo: &mut std::collections::HashMap<Vec<usize>, Sparse>) -> Sparse {
+fn expand(
+    w: &[usize],
+    d: usize,
+    memo: &mut std::collections::HashMap<Vec<usize>, Sparse>,
+) -> Sparse {
     if let Some(e) = memo.get(w) {
         return e.clone();
     }

@@ -68,6 +68,22 @@ pub trait Scalar:
         f: &[Self],
         mode: crate::lanes::OuterMode<'_, Self>,
     );
+    /// Top-level update of the scalar kernel with AVX-512:
+    /// `top[j*m + w] += sum_{t < rows} h[t*d + j] * q[t*qs + w]`.
+    ///
+    /// # Safety
+    /// The CPU must support avx512f (slice shapes are asserted).
+    #[doc(hidden)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn top_update_avx512(
+        top: &mut [Self],
+        m: usize,
+        q: &[Self],
+        qs: usize,
+        h: &[Self],
+        d: usize,
+        rows: usize,
+    );
     /// Top-level update of the lane kernel with AVX-512: `top[j][w] += sum_t q[t][w] h[t][j]`.
     ///
     /// # Safety
@@ -86,10 +102,37 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $gemm:ident, $rows:ident, $flush:ident) => {
+    ($t:ty, $gemm:ident, $rows:ident, $flush:ident, $top:ident) => {
         impl Scalar for $t {
             #[inline(always)]
-            unsafe fn lane_flush_avx512(top: &mut [Self], q: &[Self], h: &[Self], rows: usize, d: usize) {
+            unsafe fn top_update_avx512(
+                top: &mut [Self],
+                m: usize,
+                q: &[Self],
+                qs: usize,
+                h: &[Self],
+                d: usize,
+                rows: usize,
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
+                unsafe {
+                    crate::topgemm::$top(top, m, q, qs, h, d, rows)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (top, m, q, qs, h, d, rows);
+                    unreachable!("AVX-512 only exists on x86_64")
+                }
+            }
+            #[inline(always)]
+            unsafe fn lane_flush_avx512(
+                top: &mut [Self],
+                q: &[Self],
+                h: &[Self],
+                rows: usize,
+                d: usize,
+            ) {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
                 unsafe {
@@ -177,5 +220,17 @@ macro_rules! impl_scalar {
     };
 }
 
-impl_scalar!(f32, sgemm, lane_outer_avx512_f32, lane_flush_avx512_f32);
-impl_scalar!(f64, dgemm, lane_outer_avx512_f64, lane_flush_avx512_f64);
+impl_scalar!(
+    f32,
+    sgemm,
+    lane_outer_avx512_f32,
+    lane_flush_avx512_f32,
+    top_update_avx512_f32
+);
+impl_scalar!(
+    f64,
+    dgemm,
+    lane_outer_avx512_f64,
+    lane_flush_avx512_f64,
+    top_update_avx512_f64
+);

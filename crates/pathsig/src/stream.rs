@@ -116,7 +116,7 @@ impl<T: Scalar> Signature<T> {
     /// Appends several points, `(m, d)` row-major (`m` may be 0).
     pub fn push_chunk(&mut self, points: &[T]) -> Result<(), SigError> {
         let d = self.lay.d;
-        if points.len() % d != 0 {
+        if !points.len().is_multiple_of(d) {
             return Err(SigError::RaggedPath {
                 len: points.len(),
                 d,
@@ -161,7 +161,8 @@ impl<T: Scalar> Signature<T> {
                 self.last = other.last.clone();
             }
             Some(l) => {
-                let prod = tensor::chen_product(&self.lay, &self.values(), &other.values());
+                let prod =
+                    tensor::chen_product_unchecked(&self.lay, &self.values(), &other.values());
                 self.ws.to_internal(&prod, &mut self.data);
                 let new_last = l
                     .iter()
@@ -179,7 +180,12 @@ impl<T: Scalar> Signature<T> {
 
 /// The signature of the concatenation of two paths from their signatures `a` and `b`
 /// (each of length [`crate::sig_length`]`(d, depth)`): the truncated tensor product.
-pub fn sig_combine<T: Scalar>(a: &[T], b: &[T], d: usize, depth: usize) -> Result<Vec<T>, SigError> {
+pub fn sig_combine<T: Scalar>(
+    a: &[T],
+    b: &[T],
+    d: usize,
+    depth: usize,
+) -> Result<Vec<T>, SigError> {
     let lay = Layout::new(d, depth)?;
     for (what, x) in [("a", a), ("b", b)] {
         if x.len() != lay.len() {
@@ -191,5 +197,5 @@ pub fn sig_combine<T: Scalar>(a: &[T], b: &[T], d: usize, depth: usize) -> Resul
         }
         check_finite(what, x)?;
     }
-    Ok(tensor::chen_product(&lay, a, b))
+    Ok(tensor::chen_product_unchecked(&lay, a, b))
 }

@@ -4,8 +4,50 @@
 //! (log-signatures) have level-0 term 0. These routines are exact but straightforward; the
 //! fast path for whole paths is in [`crate::kernel`].
 
-use crate::layout::Layout;
+use crate::error::SigError;
+use crate::layout::{check_finite, Layout};
 use crate::scalar::Scalar;
+
+/// Checks that `x` has length `expected` and finite values.
+fn check_len<T: Scalar>(what: &'static str, x: &[T], expected: usize) -> Result<(), SigError> {
+    if x.len() != expected {
+        return Err(SigError::BadLength {
+            what,
+            expected,
+            got: x.len(),
+        });
+    }
+    check_finite(what, x)
+}
+
+/// The product `(1 + a) (x) (1 + b) - 1` of two group-like elements (Chen's identity:
+/// the signature of the path of `a` followed by that of `b`). Errors on a wrong length or a
+/// non-finite value.
+pub fn chen_product<T: Scalar>(lay: &Layout, a: &[T], b: &[T]) -> Result<Vec<T>, SigError> {
+    check_len("a", a, lay.len())?;
+    check_len("b", b, lay.len())?;
+    Ok(chen_product_unchecked(lay, a, b))
+}
+
+/// The signature `exp(h)` of one straight segment with increment `h` (length `d`).
+pub fn segment_signature<T: Scalar>(lay: &Layout, h: &[T]) -> Result<Vec<T>, SigError> {
+    check_len("h", h, lay.d)?;
+    Ok(segment_signature_unchecked(lay, h))
+}
+
+/// The inverse `(1 + a)^{-1} - 1` of a group-like element (the signature of the reversed
+/// path).
+pub fn group_inverse<T: Scalar>(lay: &Layout, a: &[T]) -> Result<Vec<T>, SigError> {
+    check_len("a", a, lay.len())?;
+    Ok(group_inverse_unchecked(lay, a))
+}
+
+/// The tensor logarithm `log(1 + a) = sum_n (-1)^{n+1} a^n / n`, truncated (the expanded
+/// log-signature when `a` is a signature).
+pub fn tensor_log<T: Scalar>(lay: &Layout, a: &[T]) -> Result<Vec<T>, SigError> {
+    check_len("a", a, lay.len())?;
+    Ok(tensor_log_unchecked(lay, a))
+}
 
 /// `c += a (x) b` restricted to the products of levels `i` of `a` and `m - i` of `b`,
 /// `1 <= i < m <= depth`; level-0 terms are not included.
@@ -25,16 +67,15 @@ pub(crate) fn mul_acc_nounit<T: Scalar>(lay: &Layout, a: &[T], b: &[T], c: &mut 
     }
 }
 
-/// The product `(1 + a) (x) (1 + b) - 1` of two group-like elements (Chen's identity:
-/// the signature of the concatenation of the path of `a` followed by that of `b`).
-pub fn chen_product<T: Scalar>(lay: &Layout, a: &[T], b: &[T]) -> Vec<T> {
+/// [`chen_product`] without checks (lengths must be `lay.len()`).
+pub(crate) fn chen_product_unchecked<T: Scalar>(lay: &Layout, a: &[T], b: &[T]) -> Vec<T> {
     let mut c: Vec<T> = a.iter().zip(b).map(|(&x, &y)| x + y).collect();
     mul_acc_nounit(lay, a, b, &mut c);
     c
 }
 
-/// The signature `exp(h)` of one straight segment with increment `h`.
-pub fn segment_signature<T: Scalar>(lay: &Layout, h: &[T]) -> Vec<T> {
+/// [`segment_signature`] without checks (`h.len() == lay.d`).
+pub(crate) fn segment_signature_unchecked<T: Scalar>(lay: &Layout, h: &[T]) -> Vec<T> {
     let d = lay.d;
     let mut out = vec![T::ZERO; lay.len()];
     out[..d].copy_from_slice(h);
@@ -51,8 +92,8 @@ pub fn segment_signature<T: Scalar>(lay: &Layout, h: &[T]) -> Vec<T> {
     out
 }
 
-/// The inverse `(1 + a)^{-1} - 1` of a group-like element (the signature of the reversed path).
-pub fn group_inverse<T: Scalar>(lay: &Layout, a: &[T]) -> Vec<T> {
+/// [`group_inverse`] without checks.
+pub(crate) fn group_inverse_unchecked<T: Scalar>(lay: &Layout, a: &[T]) -> Vec<T> {
     // (1 + a)^{-1} = sum_n (-a)^n, truncated.
     let neg: Vec<T> = a.iter().map(|&x| -x).collect();
     let mut acc = neg.clone();
@@ -68,9 +109,8 @@ pub fn group_inverse<T: Scalar>(lay: &Layout, a: &[T]) -> Vec<T> {
     acc
 }
 
-/// The tensor logarithm `log(1 + a) = sum_n (-1)^{n+1} a^n / n`, truncated (the expanded
-/// log-signature when `a` is a signature).
-pub fn tensor_log<T: Scalar>(lay: &Layout, a: &[T]) -> Vec<T> {
+/// [`tensor_log`] without checks.
+pub(crate) fn tensor_log_unchecked<T: Scalar>(lay: &Layout, a: &[T]) -> Vec<T> {
     let mut acc = a.to_vec();
     let mut pow = a.to_vec();
     for n in 2..=lay.depth {

@@ -31,7 +31,8 @@ pub fn reference_signature(path: &[f64], d: usize, depth: usize) -> Vec<f64> {
     let mut s = vec![0.0; lay.len()];
     for w in path.chunks_exact(d).collect::<Vec<_>>().windows(2) {
         let h: Vec<f64> = w[1].iter().zip(w[0]).map(|(a, b)| a - b).collect();
-        s = pathsig::chen_product(&lay, &s, &pathsig::segment_signature(&lay, &h));
+        s = pathsig::chen_product(&lay, &s, &pathsig::segment_signature(&lay, &h).unwrap())
+            .unwrap();
     }
     s
 }
@@ -60,6 +61,9 @@ pub fn assert_sig_close(a: &[f64], b: &[f64], d: usize, depth: usize, tol: f64, 
     for m in 1..=depth {
         let r = lay.level(m);
         let e = max_rel_err(&a[r.clone()], &b[r], 1e-3);
-        assert!(e <= tol, "{what}: level {m} max relative error {e:e} > {tol:e}");
+        assert!(
+            e <= tol,
+            "{what}: level {m} max relative error {e:e} > {tol:e}"
+        );
     }
 }

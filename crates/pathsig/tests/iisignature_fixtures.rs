@@ -26,7 +26,10 @@ fn floats(v: &Value) -> Vec<f64> {
 
 fn each_case(field: &str, mut f: impl FnMut(&Value, usize, usize, Vec<f64>, Vec<f64>)) -> usize {
     let doc = fixtures();
-    assert_eq!(doc["generator"], "scripts/fixtures/make_pathsig_fixtures.py");
+    assert_eq!(
+        doc["generator"],
+        "scripts/fixtures/make_pathsig_fixtures.py"
+    );
     let mut count = 0;
     for case in doc["cases"].as_array().unwrap() {
         if case.get(field).is_none() {
@@ -78,7 +81,11 @@ fn sigbackprop_matches_iisignature() {
         let got = pathsig::sig_backprop(&deriv, &path, d, k).unwrap();
         // iisignature 0.24 returns sigbackprop in float32 even for float64 input.
         let e = max_rel_err(&got, &want, 1.0);
-        assert!(e <= 1e-6, "{}: backprop vs float32 iisignature {e:e}", case["name"]);
+        assert!(
+            e <= 1e-6,
+            "{}: backprop vs float32 iisignature {e:e}",
+            case["name"]
+        );
         if case.get("backprop_f64").is_none() {
             return;
         }

@@ -11,9 +11,15 @@ fn lyndon_counts_follow_witt() {
     assert_eq!(logsig_length(3, 3).unwrap(), 3 + 3 + 8);
     assert_eq!(logsig_length(20, 4).unwrap(), 20 + 190 + 2660 + 39900);
     let w = lyndon_words(2, 3).unwrap();
-    assert_eq!(w, vec![vec![0], vec![1], vec![0, 1], vec![0, 0, 1], vec![0, 1, 1]]);
+    assert_eq!(
+        w,
+        vec![vec![0], vec![1], vec![0, 1], vec![0, 0, 1], vec![0, 1, 1]]
+    );
     for &(d, k) in &[(2, 6), (3, 4), (5, 3), (20, 4)] {
-        assert_eq!(lyndon_words(d, k).unwrap().len(), logsig_length(d, k).unwrap());
+        assert_eq!(
+            lyndon_words(d, k).unwrap().len(),
+            logsig_length(d, k).unwrap()
+        );
     }
 }
 
@@ -81,5 +87,8 @@ fn batch_equals_single_and_f32_works() {
     // tensor_log of a signature equals the expanded log-signature.
     let lay = Layout::new(d, k).unwrap();
     let s = signature(&paths[..n * d], d, k).unwrap();
-    assert_eq!(tensor_log(&lay, &s), b.logsig_expanded(&paths[..n * d], d).unwrap());
+    assert_eq!(
+        tensor_log(&lay, &s).unwrap(),
+        b.logsig_expanded(&paths[..n * d], d).unwrap()
+    );
 }

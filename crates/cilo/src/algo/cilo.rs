@@ -35,7 +35,8 @@ impl Trainer {
             ..Default::default()
         };
         if let Some(d) = self.nets.d.as_mut() {
-            d.network_mut().reseed_dropout(rng_seed(seed, it, RNG_DROPOUT));
+            d.network_mut()
+                .reseed_dropout(rng_seed(seed, it, RNG_DROPOUT));
         }
 
         // 1. Train M on I_pre.train + I_s.train; sigma is its per-dimension error on the
@@ -46,7 +47,8 @@ impl Trainer {
             let mut train = self.pool.train.clone();
             train.extend(&self.agent.train);
             let mut rng = rng_for(seed, it, RNG_M);
-            row.m_train_loss = steps::train_inverse_model(m, &train, &self.norm, cfg.m.batch, &mut rng)?;
+            row.m_train_loss =
+                steps::train_inverse_model(m, &train, &self.norm, cfg.m.batch, &mut rng)?;
             let mut val = self.pool.val.clone();
             val.extend(&self.agent.val);
             let (per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;
@@ -89,17 +91,22 @@ impl Trainer {
             rng_seed(seed, it, 0),
             |obs, _rows| {
                 let x = norm.apply_f64(obs);
-                let out = pi.predict(&x).map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))?;
+                let out = pi
+                    .predict(&x)
+                    .map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))?;
                 Ok(out.iter().map(|&v| f64::from(v)).collect())
             },
             uses_d.then_some(cfg.d.depth),
         )?;
         let returns: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
-        let ps: Vec<f64> =
-            returns.iter().map(|&r| performance(r, self.refs.expert, self.refs.random)).collect();
+        let ps: Vec<f64> = returns
+            .iter()
+            .map(|&r| performance(r, self.refs.expert, self.refs.random))
+            .collect();
         (row.aer_mean, row.aer_std) = mean_std(&returns);
         (row.p_mean, row.p_std) = mean_std(&ps);
-        row.env_steps = self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
+        row.env_steps =
+            self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
 
         // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).
@@ -107,8 +114,13 @@ impl Trainer {
         let verdict = match self.nets.d.as_mut() {
             Some(d) => {
                 let mut rng = rng_for(seed, it, RNG_D);
-                let report =
-                    steps::train_discriminator(d, &episodes, &self.expert_signatures, cfg.d.batch, &mut rng)?;
+                let report = steps::train_discriminator(
+                    d,
+                    &episodes,
+                    &self.expert_signatures,
+                    cfg.d.batch,
+                    &mut rng,
+                )?;
                 row.d_accuracy = report.accuracy;
                 row.fooled = report.expert_prob.iter().filter(|&&p| p > 0.5).count();
                 Some(report.expert_prob)
@@ -121,7 +133,12 @@ impl Trainer {
         if method != Method::Bc {
             let admit = steps::admitted(&cfg, it, verdict.as_deref());
             for (episode, _) in episodes.iter().zip(&admit).filter(|(_, &a)| a) {
-                steps::grow(&mut self.agent.train, &mut self.agent.val, episode, cfg.admission.train_fraction);
+                steps::grow(
+                    &mut self.agent.train,
+                    &mut self.agent.val,
+                    episode,
+                    cfg.admission.train_fraction,
+                );
                 row.admitted += 1;
             }
         }

@@ -42,7 +42,12 @@ pub struct Evaluation {
 
 /// Evaluates the `which` checkpoint (`best` or `last`) of the run in `dir` on `episodes` fresh
 /// episodes (seeds disjoint from training's), on `threads` threads.
-pub fn evaluate(dir: &Path, which: &str, episodes: usize, threads: usize) -> Result<Evaluation, TrainError> {
+pub fn evaluate(
+    dir: &Path,
+    which: &str,
+    episodes: usize,
+    threads: usize,
+) -> Result<Evaluation, TrainError> {
     let cfg_path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
     let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
@@ -51,7 +56,10 @@ pub fn evaluate(dir: &Path, which: &str, episodes: usize, threads: usize) -> Res
     let refs = references(&expert, &random)?;
     let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
     let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
-        TrainError::Corrupt(format!("{}: no checkpoint (has the run finished an iteration?)", ckpt_dir.display()))
+        TrainError::Corrupt(format!(
+            "{}: no checkpoint (has the run finished an iteration?)",
+            ckpt_dir.display()
+        ))
     })?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
@@ -72,7 +80,11 @@ pub fn evaluate(dir: &Path, which: &str, episodes: usize, threads: usize) -> Res
         None,
     )?;
     let mut returns: Vec<f64> = eps.iter().map(|e| e.ret).collect();
-    let p = |r: &[f64]| -> Vec<f64> { r.iter().map(|&x| performance(x, refs.expert, refs.random)).collect() };
+    let p = |r: &[f64]| -> Vec<f64> {
+        r.iter()
+            .map(|&x| performance(x, refs.expert, refs.random))
+            .collect()
+    };
     let (p_mean, p_std) = mean_std(&p(&returns));
     let (aer_mean, aer_std) = mean_std(&returns);
     returns.sort_by(|x, y| y.total_cmp(x));

@@ -73,18 +73,28 @@ pub fn save(
     progress: &Progress,
 ) -> Result<(), CheckpointError> {
     let parent = dir.parent().unwrap_or(Path::new("."));
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = parent.join(format!(".{name}.tmp"));
     let old = parent.join(format!(".{name}.old"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| fail(&tmp, e))?;
-    let models = [("m", nets.m.as_ref()), ("pi", Some(&nets.pi)), ("d", nets.d.as_ref())];
+    let models = [
+        ("m", nets.m.as_ref()),
+        ("pi", Some(&nets.pi)),
+        ("d", nets.d.as_ref()),
+    ];
     for (key, model) in models {
         if let Some(model) = model {
             checkpoint::save(model.network(), &tmp.join(format!("{key}.safetensors")))
                 .map_err(|e| fail(&tmp, e))?;
-            checkpoint::save_optimizer(model.optimizer(), &tmp.join(format!("{key}.adam.safetensors")))
-                .map_err(|e| fail(&tmp, e))?;
+            checkpoint::save_optimizer(
+                model.optimizer(),
+                &tmp.join(format!("{key}.adam.safetensors")),
+            )
+            .map_err(|e| fail(&tmp, e))?;
         }
     }
     let t = |x: &Transitions, rows_of: usize, w: usize| {
@@ -93,19 +103,34 @@ pub fn save(
     let (tr, va) = (&data.train, &data.val);
     let arrays = [
         ("train_states", t(tr, tr.len(), tr.obs_dim)),
-        ("train_actions", NpyArray::from_f32(vec![tr.len(), tr.act_dim], tr.actions.clone())),
-        ("train_next_states", NpyArray::from_f32(vec![tr.len(), tr.obs_dim], tr.next_states.clone())),
+        (
+            "train_actions",
+            NpyArray::from_f32(vec![tr.len(), tr.act_dim], tr.actions.clone()),
+        ),
+        (
+            "train_next_states",
+            NpyArray::from_f32(vec![tr.len(), tr.obs_dim], tr.next_states.clone()),
+        ),
         ("val_states", t(va, va.len(), va.obs_dim)),
-        ("val_actions", NpyArray::from_f32(vec![va.len(), va.act_dim], va.actions.clone())),
-        ("val_next_states", NpyArray::from_f32(vec![va.len(), va.obs_dim], va.next_states.clone())),
+        (
+            "val_actions",
+            NpyArray::from_f32(vec![va.len(), va.act_dim], va.actions.clone()),
+        ),
+        (
+            "val_next_states",
+            NpyArray::from_f32(vec![va.len(), va.obs_dim], va.next_states.clone()),
+        ),
     ];
     let refs: Vec<(&str, &NpyArray)> = arrays.iter().map(|(k, a)| (*k, a)).collect();
     write_npz(&tmp.join("is.npz"), &refs).map_err(|e| fail(&tmp, e))?;
     let d = norm.mean.len();
     let mean = NpyArray::from_f32(vec![d], norm.mean.clone());
     let std = NpyArray::from_f32(vec![d], norm.std.clone());
-    write_npz(&tmp.join("normaliser.npz"), &[("mean", &mean), ("std", &std)])
-        .map_err(|e| fail(&tmp, e))?;
+    write_npz(
+        &tmp.join("normaliser.npz"),
+        &[("mean", &mean), ("std", &std)],
+    )
+    .map_err(|e| fail(&tmp, e))?;
     let json = serde_json::to_string_pretty(progress).map_err(|e| fail(&tmp, e))?;
     std::fs::write(tmp.join("state.json"), json).map_err(|e| fail(&tmp, e))?;
     // Swap: dir -> .old, tmp -> dir, drop .old. A crash in between leaves .old, which
@@ -146,7 +171,11 @@ pub fn load(
     obs_dim: usize,
     act_dim: usize,
 ) -> Result<(AgentData, Normaliser, Progress), CheckpointError> {
-    let models = [("m", nets.m.as_mut()), ("pi", Some(&mut nets.pi)), ("d", nets.d.as_mut())];
+    let models = [
+        ("m", nets.m.as_mut()),
+        ("pi", Some(&mut nets.pi)),
+        ("d", nets.d.as_mut()),
+    ];
     for (key, model) in models {
         if let Some(model) = model {
             checkpoint::load_into(model.network_mut(), &dir.join(format!("{key}.safetensors")))
@@ -170,7 +199,13 @@ pub fn load(
             .map(|x| x as f32)
             .collect();
         if a.ndim() != 2 || a.shape[1] != width {
-            return Err(fail(dir, format!("is.npz: {key} has shape {:?}, expected (n, {width})", a.shape)));
+            return Err(fail(
+                dir,
+                format!(
+                    "is.npz: {key} has shape {:?}, expected (n, {width})",
+                    a.shape
+                ),
+            ));
         }
         Ok(v)
     };
@@ -183,7 +218,10 @@ pub fn load(
             next_states: get(&format!("{p}_next_states"), obs_dim)?,
         };
         if t.states.len() / obs_dim != t.len() || t.next_states.len() != t.states.len() {
-            return Err(fail(dir, format!("is.npz: the {p} arrays have different lengths")));
+            return Err(fail(
+                dir,
+                format!("is.npz: the {p} arrays have different lengths"),
+            ));
         }
         Ok(t)
     };
@@ -199,7 +237,13 @@ pub fn load(
             .to_f64()
             .map_err(|e| fail(dir, format!("normaliser.npz: {k}: {e}")))?;
         if v.len() != obs_dim {
-            return Err(fail(dir, format!("normaliser.npz: {k} has {} values, expected {obs_dim}", v.len())));
+            return Err(fail(
+                dir,
+                format!(
+                    "normaliser.npz: {k} has {} values, expected {obs_dim}",
+                    v.len()
+                ),
+            ));
         }
         Ok(v.into_iter().map(|x| x as f32).collect())
     };

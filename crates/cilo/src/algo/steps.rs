@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 
 use super::rollout::Episode;
 use super::transitions::{pair_inputs, Normaliser, Transitions};
-use crate::config::{AdmissionRule, Config};
+use crate::config::{AdmissionRule, Config, PolicyTargets};
 use crate::nn::{Model, NnError};
 
 /// Step 1: one pass of M over `train`; returns its mean loss.
@@ -43,7 +43,10 @@ pub fn inverse_model_error(
             norm,
         );
         let pred = m.predict(&x)?;
-        for (p, t) in pred.chunks_exact(a).zip(val.actions[start * a..end * a].chunks_exact(a)) {
+        for (p, t) in pred
+            .chunks_exact(a)
+            .zip(val.actions[start * a..end * a].chunks_exact(a))
+        {
             for j in 0..a {
                 let e = f64::from(p[j] - t[j]);
                 sq[j] += e * e;
@@ -98,11 +101,15 @@ pub fn train_policy(
         x.extend_from_slice(&x_once);
         for row in labels.chunks_exact(a) {
             for j in 0..a {
-                let noise = match sigma {
-                    Some(s) => s[j] * rng.sample::<f64, _>(StandardNormal),
-                    None => 0.0,
+                let (lo, hi) = (bounds.0[j], bounds.1[j]);
+                let target = match (cfg.pi.targets, sigma) {
+                    (PolicyTargets::UniformRandom, _) => rng.random_range(lo..=hi),
+                    (PolicyTargets::Labels, Some(s)) => {
+                        f64::from(row[j]) + s[j] * rng.sample::<f64, _>(StandardNormal)
+                    }
+                    (PolicyTargets::Labels, None) => f64::from(row[j]),
                 };
-                y.push((f64::from(row[j]) + noise).clamp(bounds.0[j], bounds.1[j]) as f32);
+                y.push(target.clamp(lo, hi) as f32);
             }
         }
     }
@@ -132,16 +139,15 @@ pub fn train_discriminator(
     let n = agent.len();
     let width = expert_signatures.first().map_or(0, Vec::len);
     let mut x = Vec::with_capacity(2 * n * width);
-    let mut classes = Vec::with_capacity(2 * n);
     for e in agent {
         x.extend_from_slice(&e.signature);
-        classes.push(0usize);
     }
     for _ in 0..n {
         let k = rng.random_range(0..expert_signatures.len());
         x.extend_from_slice(&expert_signatures[k]);
-        classes.push(1usize);
     }
+    // Class 0: agent, class 1: expert.
+    let classes: Vec<usize> = (0..2 * n).map(|i| usize::from(i >= n)).collect();
     let loss = d.train_epoch(&x, &classes[..], batch, rng)?;
     let mut correct = 0usize;
     let mut expert_prob = Vec::with_capacity(n);
@@ -190,7 +196,12 @@ pub fn admitted(cfg: &Config, iteration: usize, expert_prob: Option<&[f64]>) -> 
 
 /// Adds an admitted episode's transitions to `I_s`: the first `train_fraction` of its steps to
 /// the training split, the rest to validation.
-pub fn grow(train: &mut Transitions, val: &mut Transitions, episode: &Episode, train_fraction: f64) {
+pub fn grow(
+    train: &mut Transitions,
+    val: &mut Transitions,
+    episode: &Episode,
+    train_fraction: f64,
+) {
     let cut = ((episode.len as f64) * train_fraction).round() as usize;
     train.push_path(&episode.states, &episode.actions, 0..cut);
     val.push_path(&episode.states, &episode.actions, cut..episode.len);
@@ -208,7 +219,10 @@ pub fn mean_std(x: &[f64]) -> (f64, f64) {
     }
     let n = x.len() as f64;
     let m = x.iter().sum::<f64>() / n;
-    (m, (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt())
+    (
+        m,
+        (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt(),
+    )
 }
 
 #[cfg(test)]
@@ -223,7 +237,10 @@ mod tests {
         let keep = admitted(&cfg, 0, Some(&[0.1, 0.9, 0.3, 0.8]));
         assert_eq!(keep, vec![false, true, false, true]);
         cfg.admission.rule = AdmissionRule::Fooled;
-        assert_eq!(admitted(&cfg, 0, Some(&[0.1, 0.9, 0.3, 0.8])), vec![false, true, false, true]);
+        assert_eq!(
+            admitted(&cfg, 0, Some(&[0.1, 0.9, 0.3, 0.8])),
+            vec![false, true, false, true]
+        );
         assert_eq!(admitted(&cfg, 0, Some(&[0.1, 0.2])), vec![false, false]);
         cfg.admission.rule = AdmissionRule::AllThenFooled;
         cfg.admission.until = 3;

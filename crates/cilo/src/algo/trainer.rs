@@ -95,7 +95,8 @@ impl Trainer {
         if dir.exists() && std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_some()) {
             return Err(TrainError::RunExists(dir.display().to_string()));
         }
-        std::fs::create_dir_all(dir.join(files::CHECKPOINTS)).map_err(|e| TrainError::file(dir, e))?;
+        std::fs::create_dir_all(dir.join(files::CHECKPOINTS))
+            .map_err(|e| TrainError::file(dir, e))?;
         let probe = envs::make(&cfg.env)?;
         expert.validate_dims(probe.obs_dim(), probe.action_dim())?;
         random.validate_dims(probe.obs_dim(), probe.action_dim())?;
@@ -107,14 +108,16 @@ impl Trainer {
             &dir.join(files::REFERENCES),
             &serde_json::to_string_pretty(&refs).expect("plain numbers"),
         )?;
-        let log = MetricsLog::create(&dir.join(files::METRICS)).map_err(|e| TrainError::file(dir, e))?;
+        let log =
+            MetricsLog::create(&dir.join(files::METRICS)).map_err(|e| TrainError::file(dir, e))?;
         Self::assemble(cfg, dir, expert, random, refs, log, threads, None)
     }
 
     /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
     pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
         let cfg_path = dir.join(files::CONFIG);
-        let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
+        let text =
+            std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
         let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
         let expert = Dataset::read(&dir.join(files::EXPERT))?;
         let random = Dataset::read(&dir.join(files::RANDOM))?;
@@ -132,7 +135,16 @@ impl Trainer {
         };
         let log = MetricsLog::resume(&dir.join(files::METRICS), done)
             .map_err(|e| TrainError::file(dir, e))?;
-        Self::assemble(cfg, dir, &expert, &random, refs, log, threads, last.as_deref())
+        Self::assemble(
+            cfg,
+            dir,
+            &expert,
+            &random,
+            refs,
+            log,
+            threads,
+            last.as_deref(),
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -148,7 +160,10 @@ impl Trainer {
     ) -> Result<Trainer, TrainError> {
         let venv = VecEnv::new(&cfg.env, cfg.rollout_episodes, threads.max(1))?;
         let (d, a) = (venv.obs_dim(), venv.action_dim());
-        let bounds = (venv.action_space().low.clone(), venv.action_space().high.clone());
+        let bounds = (
+            venv.action_space().low.clone(),
+            venv.action_space().high.clone(),
+        );
         let expert_t = dataset_transitions(expert, 0..expert.len());
         let train_rows = cfg.random_pool.train.min(random.len());
         let pool = AgentData {
@@ -198,8 +213,23 @@ impl Trainer {
     }
 
     /// Runs the remaining iterations, calling `on_iteration` after each.
-    pub fn run(&mut self, mut on_iteration: impl FnMut(&IterationMetrics)) -> Result<(), TrainError> {
-        while self.progress.iteration < self.cfg.iterations {
+    pub fn run(&mut self, on_iteration: impl FnMut(&IterationMetrics)) -> Result<(), TrainError> {
+        self.run_for(usize::MAX, on_iteration)
+    }
+
+    /// Runs at most `n` of the remaining iterations (each checkpointed), calling `on_iteration`
+    /// after each.
+    pub fn run_for(
+        &mut self,
+        n: usize,
+        mut on_iteration: impl FnMut(&IterationMetrics),
+    ) -> Result<(), TrainError> {
+        let stop = self
+            .progress
+            .iteration
+            .saturating_add(n)
+            .min(self.cfg.iterations);
+        while self.progress.iteration < stop {
             let start = Instant::now();
             let mut row = self.iterate()?;
             row.secs_total = start.elapsed().as_secs_f64();
@@ -208,9 +238,21 @@ impl Trainer {
             let ckpts = self.dir.join(files::CHECKPOINTS);
             if self.progress.best_p.is_none_or(|(p, _)| row.p_mean > p) {
                 self.progress.best_p = Some((row.p_mean, row.iteration));
-                state::save(&ckpts.join("best"), &self.nets, &self.agent, &self.norm, &self.progress)?;
+                state::save(
+                    &ckpts.join("best"),
+                    &self.nets,
+                    &self.agent,
+                    &self.norm,
+                    &self.progress,
+                )?;
             }
-            state::save(&ckpts.join("last"), &self.nets, &self.agent, &self.norm, &self.progress)?;
+            state::save(
+                &ckpts.join("last"),
+                &self.nets,
+                &self.agent,
+                &self.norm,
+                &self.progress,
+            )?;
             self.record(&row)?;
             on_iteration(&row);
         }
@@ -219,7 +261,9 @@ impl Trainer {
 
     fn record(&mut self, row: &IterationMetrics) -> Result<(), TrainError> {
         let dir = self.dir.clone();
-        self.log.push(row.clone()).map_err(|e| TrainError::file(&dir, e))?;
+        self.log
+            .push(row.clone())
+            .map_err(|e| TrainError::file(&dir, e))?;
         self.events
             .scalars(
                 row.iteration as i64,
@@ -235,9 +279,18 @@ impl Trainer {
                 ],
             )
             .map_err(|e| TrainError::file(&dir, e))?;
-        let p: Vec<(f64, f64)> = self.log.rows().iter().map(|r| (r.iteration as f64, r.p_mean)).collect();
-        let aer: Vec<(f64, f64)> =
-            self.log.rows().iter().map(|r| (r.iteration as f64, r.aer_mean)).collect();
+        let p: Vec<(f64, f64)> = self
+            .log
+            .rows()
+            .iter()
+            .map(|r| (r.iteration as f64, r.p_mean))
+            .collect();
+        let aer: Vec<(f64, f64)> = self
+            .log
+            .rows()
+            .iter()
+            .map(|r| (r.iteration as f64, r.aer_mean))
+            .collect();
         let label = format!("{:?}", self.cfg.method).to_lowercase();
         draw_png(
             &self.dir.join(files::PLOT),
@@ -245,12 +298,18 @@ impl Trainer {
                 Panel {
                     title: &format!("{}: performance P", self.cfg.task),
                     y_label: "P",
-                    curves: vec![Curve { label: &label, points: &p }],
+                    curves: vec![Curve {
+                        label: &label,
+                        points: &p,
+                    }],
                 },
                 Panel {
                     title: "average episodic return",
                     y_label: "AER",
-                    curves: vec![Curve { label: &label, points: &aer }],
+                    curves: vec![Curve {
+                        label: &label,
+                        points: &aer,
+                    }],
                 },
             ],
         )
@@ -265,7 +324,10 @@ pub fn references(expert: &Dataset, random: &Dataset) -> Result<References, Trai
         .ok_or_else(|| TrainError::Corrupt(format!("{}: no episode returns", expert.source)))?
         .0;
     let random_r = random.return_stats().ok_or_else(|| {
-        TrainError::Corrupt(format!("{}: no completed episode to give a random return", random.source))
+        TrainError::Corrupt(format!(
+            "{}: no completed episode to give a random return",
+            random.source
+        ))
     })?;
     if (expert_r - random_r.0).abs() < 1e-9 {
         return Err(TrainError::Corrupt(format!(
@@ -288,7 +350,11 @@ fn dataset_transitions(ds: &Dataset, rows: std::ops::Range<usize>) -> Transition
 
 /// The signatures of the expert's episodes (states, then the last next state), or of
 /// consecutive windows of `window` states when `window > 0`.
-pub fn expert_signatures(ds: &Dataset, depth: usize, window: usize) -> Result<Vec<Vec<f32>>, TrainError> {
+pub fn expert_signatures(
+    ds: &Dataset,
+    depth: usize,
+    window: usize,
+) -> Result<Vec<Vec<f32>>, TrainError> {
     let d = ds.obs_dim;
     let mut paths = Vec::new();
     for ep in ds.episodes() {
@@ -328,7 +394,10 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         let net = NetConfig::inverse_dynamics(d, a)
             .with_hidden(cfg.m.hidden)
             .with_seed(cfg.seed.wrapping_mul(3) + 1);
-        Some(Model::new(net, TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr))?)
+        Some(Model::new(
+            net,
+            TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr),
+        )?)
     } else {
         None
     };
@@ -348,7 +417,10 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         }
         .with_seed(cfg.seed.wrapping_mul(3) + 3);
         net.dropout = cfg.d.dropout;
-        Some(Model::new(net, TrainConfig::new(Loss::CrossEntropy, cfg.d.lr))?)
+        Some(Model::new(
+            net,
+            TrainConfig::new(Loss::CrossEntropy, cfg.d.lr),
+        )?)
     } else {
         None
     };

@@ -114,6 +114,9 @@ pub enum DataError {
         /// What is inconsistent.
         reason: String,
     },
+    /// Collecting trajectories failed.
+    #[error(transparent)]
+    Collect(#[from] super::collect::CollectError),
     /// Datasets that cannot be concatenated, or a layout that cannot be written.
     #[error("{file}: {reason}")]
     Invalid {

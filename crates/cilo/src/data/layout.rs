@@ -66,8 +66,9 @@ impl Keys<'_> {
     }
 
     fn floats(&self, key: &str, a: &NpyArray) -> Result<Vec<f64>, DataError> {
-        match a.data {
-            ArrayData::F32(_) | ArrayData::F64(_) => a.to_f64().map_err(|_| unreachable_dtype()),
+        match &a.data {
+            ArrayData::F64(v) => Ok(v.clone()),
+            ArrayData::F32(v) => Ok(v.iter().map(|&x| f64::from(x)).collect()),
             _ => Err(DataError::WrongDtype {
                 file: self.file.clone(),
                 key: key.to_string(),
@@ -147,13 +148,6 @@ impl Keys<'_> {
             });
         }
         Ok(())
-    }
-}
-
-fn unreachable_dtype() -> DataError {
-    DataError::Invalid {
-        file: "<memory>".into(),
-        reason: "float conversion failed".into(),
     }
 }
 
@@ -295,7 +289,10 @@ impl Dataset {
         };
         let mut arrays: Vec<(&str, NpyArray)> = vec![
             ("states", float(vec![n, self.obs_dim], &self.states)),
-            ("next_states", float(vec![n, self.obs_dim], &self.next_states)),
+            (
+                "next_states",
+                float(vec![n, self.obs_dim], &self.next_states),
+            ),
             ("actions", float(vec![n, self.act_dim], &self.actions)),
         ];
         let starts = NpyArray::from_bool(vec![n], self.episode_starts.clone());

@@ -11,7 +11,7 @@ impl Dataset {
         let file = || self.source.clone();
         let n = self.len();
         let rows = |key: &'static str, len: usize, width: usize| -> Result<(), DataError> {
-            if width == 0 || len % width != 0 || len / width != n {
+            if width == 0 || Some(len) != n.checked_mul(width) {
                 return Err(DataError::LengthMismatch {
                     file: file(),
                     key: key.to_string(),
@@ -64,8 +64,13 @@ impl Dataset {
             }
         }
         if let Some(t) = &self.terminals {
-            for i in 0..n.saturating_sub(1) {
-                if t[i] && !self.episode_starts[i + 1] {
+            for (i, _) in t
+                .iter()
+                .enumerate()
+                .take(n.saturating_sub(1))
+                .filter(|(_, &t)| t)
+            {
+                if !self.episode_starts[i + 1] {
                     return Err(DataError::Boundary {
                         file: file(),
                         row: i,

@@ -39,14 +39,21 @@ pub fn read_npy(path: &Path) -> Result<NpyArray, IoError> {
 pub fn write_npy(path: &Path, a: &NpyArray) -> Result<(), IoError> {
     let file = path.display().to_string();
     let bytes = npy::encode(a, &file)?;
-    write_atomic(path, |f, file| f.write_all(&bytes).map_err(os(file, "writing")))
+    write_atomic(path, |f, file| {
+        f.write_all(&bytes).map_err(os(file, "writing"))
+    })
 }
 
 /// Parses .npy bytes held in memory; `name` is used in error messages.
 pub fn parse_npy(bytes: &[u8], name: &str) -> Result<NpyArray, IoError> {
     let mut r = bytes;
     let (header, used) = npy::read_header(&mut r, name)?;
-    npy::read_data(&mut r, &header, (bytes.len() as u64).saturating_sub(used), name)
+    npy::read_data(
+        &mut r,
+        &header,
+        (bytes.len() as u64).saturating_sub(used),
+        name,
+    )
 }
 
 /// Serialises an array to .npy bytes in memory.

@@ -168,6 +168,83 @@ impl<T: Float> Adam<T> {
         }
     }
 
+    /// Sets the step counter (used when restoring a checkpoint).
+    pub fn set_steps(&mut self, step: u64) {
+        self.step = step;
+    }
+
+    /// `(index, length)` of every parameter that has moments.
+    pub(crate) fn state_lens(&self) -> Vec<(usize, usize)> {
+        self.states
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| match s {
+                State::Empty => None,
+                State::Memory { m, .. } => Some((i, m.len())),
+                State::File { len, .. } => Some((i, *len)),
+            })
+            .collect()
+    }
+
+    /// Creates zero moments of length `n` for parameter `i` (replacing any).
+    pub(crate) fn reset_state(&mut self, i: usize, n: usize) -> Result<()> {
+        if self.states.len() <= i {
+            self.states.resize_with(i + 1, || State::Empty);
+        }
+        self.states[i] = match &self.config.state {
+            StateStorage::File { dir, min_len } if n >= *min_len => new_state_file::<T>(dir, n)?,
+            _ => State::Memory {
+                m: vec![T::ZERO; n],
+                v: vec![T::ZERO; n],
+            },
+        };
+        Ok(())
+    }
+
+    /// Reads `out.len()` values of moment `which` (0: m, 1: v) of parameter `i` from `offset`.
+    pub(crate) fn read_moment(
+        &self,
+        i: usize,
+        which: usize,
+        offset: usize,
+        out: &mut [T],
+    ) -> std::io::Result<()> {
+        match self.states.get(i) {
+            Some(State::Memory { m, v }) => {
+                let src = if which == 0 { m } else { v };
+                out.copy_from_slice(&src[offset..offset + out.len()]);
+                Ok(())
+            }
+            Some(State::File { file, len }) => {
+                let sz = std::mem::size_of::<T>();
+                file.read_exact_at(as_bytes_mut(out), ((which * len + offset) * sz) as u64)
+            }
+            _ => Err(std::io::Error::other("no optimiser state")),
+        }
+    }
+
+    /// Writes moment values (see [`Adam::read_moment`]).
+    pub(crate) fn write_moment(
+        &mut self,
+        i: usize,
+        which: usize,
+        offset: usize,
+        data: &[T],
+    ) -> std::io::Result<()> {
+        match self.states.get_mut(i) {
+            Some(State::Memory { m, v }) => {
+                let dst = if which == 0 { m } else { v };
+                dst[offset..offset + data.len()].copy_from_slice(data);
+                Ok(())
+            }
+            Some(State::File { file, len }) => {
+                let sz = std::mem::size_of::<T>();
+                file.write_all_at(as_bytes(data), ((which * *len + offset) * sz) as u64)
+            }
+            _ => Err(std::io::Error::other("no optimiser state")),
+        }
+    }
+
     /// One update of every trainable parameter from its gradient.
     pub fn step(&mut self, params: &mut [Param<T>]) -> Result<()> {
         self.step += 1;

@@ -8,6 +8,7 @@
 //! little-endian header length, JSON header, then the data). Writes go to a temporary file in
 //! the same directory, are synced and then renamed over the target.
 
+use super::adam::Adam;
 use super::config::NetConfig;
 use super::error::{io_err, NnError, Result};
 use super::float::Float;
@@ -53,38 +54,139 @@ fn atomic_write(
     Ok(())
 }
 
-/// Saves the parameters and the architecture of `net` to `path` (and `path` with extension
-/// `.json`).
-pub fn save<T: Float>(net: &Network<T>, path: &Path) -> Result<()> {
-    let arch =
-        serde_json::to_string(net.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
+/// Writes a safetensors file with the given tensors (streamed by `fill`) and metadata.
+fn write_tensors<T: Float>(
+    path: &Path,
+    meta: &[(&str, String)],
+    tensors: &[(String, Vec<usize>)],
+    mut fill: impl FnMut(usize, usize, &mut [T]) -> std::io::Result<()>,
+) -> Result<()> {
     let sz = std::mem::size_of::<T>();
     let mut header = serde_json::Map::new();
-    let mut meta = serde_json::Map::new();
-    meta.insert("format".into(), "pt".into());
-    meta.insert(ARCH_KEY.into(), arch.clone().into());
-    header.insert("__metadata__".into(), meta.into());
+    let mut m = serde_json::Map::new();
+    m.insert("format".into(), "pt".into());
+    for (k, v) in meta {
+        m.insert((*k).into(), v.clone().into());
+    }
+    header.insert("__metadata__".into(), m.into());
     let mut offset = 0usize;
-    for p in net.params() {
-        let n = p.len() * sz;
+    for (name, shape) in tensors {
+        let n = shape.iter().product::<usize>() * sz;
         header.insert(
-            p.name.clone(),
-            serde_json::json!({"dtype": T::DTYPE, "shape": p.shape, "data_offsets": [offset, offset + n]}),
+            name.clone(),
+            serde_json::json!({"dtype": T::DTYPE, "shape": shape, "data_offsets": [offset, offset + n]}),
         );
         offset += n;
     }
     let mut hbytes = serde_json::to_vec(&header).map_err(|e| NnError::Checkpoint(e.to_string()))?;
-    while hbytes.len() % 8 != 0 {
+    while !hbytes.len().is_multiple_of(8) {
         hbytes.push(b' ');
     }
     atomic_write(path, |w| {
         w.write_all(&(hbytes.len() as u64).to_le_bytes())?;
         w.write_all(&hbytes)?;
-        for p in net.params() {
-            for chunk in p.value.chunks(1 << 16) {
-                w.write_all(&T::to_le_bytes_vec(chunk))?;
+        let mut buf: Vec<T> = std::iter::repeat_n(T::ZERO, 1 << 16).collect();
+        for (ti, (_, shape)) in tensors.iter().enumerate() {
+            let n: usize = shape.iter().product();
+            let mut done = 0;
+            while done < n {
+                let k = (n - done).min(buf.len());
+                fill(ti, done, &mut buf[..k])?;
+                w.write_all(&T::to_le_bytes_vec(&buf[..k]))?;
+                done += k;
             }
         }
+        Ok(())
+    })
+}
+
+/// Saves Adam's state (step count, configuration and both moments of every parameter that has
+/// them, as tensors `<index>.exp_avg` / `<index>.exp_avg_sq` in parameter order, PyTorch's
+/// optimizer-state naming) so that training resumes exactly.
+pub fn save_optimizer<T: Float>(opt: &Adam<T>, path: &Path) -> Result<()> {
+    let lens = opt.state_lens();
+    let mut tensors = Vec::new();
+    for &(i, n) in &lens {
+        tensors.push((format!("{i}.exp_avg"), vec![n]));
+        tensors.push((format!("{i}.exp_avg_sq"), vec![n]));
+    }
+    let cfg =
+        serde_json::to_string(opt.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
+    let meta = [("step", opt.steps().to_string()), ("adam", cfg)];
+    write_tensors::<T>(path, &meta, &tensors, |ti, off, out| {
+        opt.read_moment(lens[ti / 2].0, ti % 2, off, out)
+    })
+}
+
+/// Restores Adam's state written by [`save_optimizer`]. The step count and moments are
+/// replaced; the learning rate and storage stay those of `opt`.
+pub fn load_optimizer<T: Float>(opt: &mut Adam<T>, path: &Path) -> Result<()> {
+    use std::os::unix::fs::FileExt;
+    let mut f = File::open(path).map_err(|e| io_err(path, e))?;
+    let h = read_header(path, &mut f)?;
+    let step: u64 = h
+        .metadata
+        .get("step")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad(path, "no `step` metadata (not an optimiser checkpoint)"))?;
+    let mut todo = Vec::new();
+    for (name, e) in &h.entries {
+        let (idx, which) = match name.split_once('.') {
+            Some((i, "exp_avg")) => (i, 0),
+            Some((i, "exp_avg_sq")) => (i, 1),
+            _ => return Err(bad(path, format!("unexpected tensor {name}"))),
+        };
+        let idx: usize = idx
+            .parse()
+            .map_err(|_| bad(path, format!("unexpected tensor {name}")))?;
+        if e.dtype != T::DTYPE
+            || e.shape.len() != 1
+            || e.end - e.start != e.shape[0] * std::mem::size_of::<T>()
+        {
+            return Err(bad(
+                path,
+                format!("{name}: dtype {} shape {:?} does not fit", e.dtype, e.shape),
+            ));
+        }
+        todo.push((idx, which, e));
+    }
+    todo.sort_by_key(|t| (t.0, t.1));
+    for &(idx, which, e) in &todo {
+        let n = e.shape[0];
+        if which == 0 {
+            opt.reset_state(idx, n)?;
+        }
+        let sz = std::mem::size_of::<T>();
+        let mut bytes = vec![0u8; (1 << 16) * sz];
+        let mut done = 0;
+        while done < n {
+            let k = (n - done).min(1 << 16);
+            let b = &mut bytes[..k * sz];
+            f.read_exact_at(b, h.data_start + (e.start + done * sz) as u64)
+                .map_err(|err| io_err(path, err))?;
+            let vals = T::from_le_bytes_vec(b).unwrap_or_default();
+            opt.write_moment(idx, which, done, &vals)
+                .map_err(|err| io_err(path, err))?;
+            done += k;
+        }
+    }
+    opt.set_steps(step);
+    Ok(())
+}
+
+/// Saves the parameters and the architecture of `net` to `path` (and `path` with extension
+/// `.json`).
+pub fn save<T: Float>(net: &Network<T>, path: &Path) -> Result<()> {
+    let arch =
+        serde_json::to_string(net.config()).map_err(|e| NnError::Checkpoint(e.to_string()))?;
+    let tensors: Vec<(String, Vec<usize>)> = net
+        .params()
+        .iter()
+        .map(|p| (p.name.clone(), p.shape.clone()))
+        .collect();
+    let params = net.params();
+    write_tensors::<T>(path, &[(ARCH_KEY, arch)], &tensors, |ti, off, out| {
+        out.copy_from_slice(&params[ti].value[off..off + out.len()]);
         Ok(())
     })?;
     let pretty = serde_json::to_string_pretty(net.config())

@@ -219,7 +219,12 @@ pub mod simd {
         let e = e * scale;
         let large = (1.0 - e) / (1.0 + e);
         let v = if a < 0.3 { small } else { large };
-        v.copysign(x)
+        // NaN stays NaN (`min` above would have turned it into 9).
+        if x.is_nan() {
+            x
+        } else {
+            v.copysign(x)
+        }
     }
 
     #[inline(always)]

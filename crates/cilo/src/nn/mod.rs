@@ -10,12 +10,16 @@
 //! let x = vec![0.0f32; 4 * 22];
 //! let y = vec![0.0f32; 4 * 3];
 //! let loss = m.train_step(&x, &y).unwrap();
-//! let a = m.predict(&x).unwrap();
+//! let a: Vec<f32> = m.predict(&x).unwrap().to_vec(); // 4 x 3 actions
+//! let one = m.predict_one(&x[..22]).unwrap(); // fast path, one row
+//! # let _ = (loss, a, one);
 //! cilo::nn::checkpoint::save(m.network(), std::path::Path::new("m.safetensors")).unwrap();
-//! # let _ = (loss, a);
+//! cilo::nn::checkpoint::save_optimizer(m.optimizer(), std::path::Path::new("m.adam.safetensors")).unwrap();
 //! ```
 //!
 //! See `README.md` in this directory for the design and the measurements.
+
+#![warn(missing_docs)]
 
 pub mod activations;
 pub mod adam;

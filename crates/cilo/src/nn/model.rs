@@ -131,7 +131,7 @@ impl<T: Float> Model<T> {
 
     /// Batched inference (eval mode: no dropout). `x` is `rows x input`; returns `rows x output`.
     pub fn predict(&mut self, x: &[T]) -> Result<&[T]> {
-        self.net.forward(x, false)
+        self.net.predict(x)
     }
 
     /// Inference for one row (`x.len() == input`).
@@ -143,7 +143,7 @@ impl<T: Float> Model<T> {
                 got: x.len(),
             });
         }
-        self.net.forward(x, false)
+        self.net.predict(x)
     }
 
     /// One pass over a data set in shuffled mini-batches (PyTorch `DataLoader(shuffle=True)`:

@@ -6,6 +6,7 @@ use super::config::{Arch, NetConfig};
 use super::error::{NnError, Result};
 use super::float::Float;
 use super::layers::{dropout_forward, linear_backward, linear_forward, Param};
+use super::matmul::matmul;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -55,6 +56,27 @@ pub struct Network<T> {
     batch: usize,
     trained_forward: bool,
     rng: ChaCha8Rng,
+    /// Eval-mode weights with each attention block folded into the following linear layer;
+    /// dropped whenever the parameters may change.
+    folded: Option<Folded<T>>,
+}
+
+/// One folded layer: weight `[out, inp]`, bias, `inp`, `out`, activation.
+type FoldedLayer<T> = (Vec<T>, Vec<T>, usize, usize, Activation);
+
+/// The eval-mode network as a plain stack of linear layers.
+///
+/// `W' x + b'` with `W' = W + gamma W W_v`, `b' = b + gamma W b_v` equals `W (x + gamma (W_v x +
+/// b_v)) + b`: the attention block and the next layer collapse into one layer (two fewer
+/// 512x512 products per forward; equal up to rounding).
+#[derive(Clone, Debug)]
+struct Folded<T> {
+    layers: Vec<FoldedLayer<T>>,
+    /// The same weights pre-packed for the AVX-512 kernel (f32 only), used for batches > 16.
+    #[cfg(target_arch = "x86_64")]
+    packed: Vec<super::sgemm::PackedB>,
+    buf_a: Vec<T>,
+    buf_b: Vec<T>,
 }
 
 impl<T: Float> Network<T> {
@@ -174,6 +196,7 @@ impl<T: Float> Network<T> {
             batch: 0,
             trained_forward: false,
             rng: drop_rng,
+            folded: None,
         })
     }
 
@@ -199,6 +222,7 @@ impl<T: Float> Network<T> {
 
     /// Mutable parameters (for optimisers, checkpoints and tests).
     pub fn params_mut(&mut self) -> &mut [Param<T>] {
+        self.folded = None;
         &mut self.params
     }
 
@@ -222,6 +246,141 @@ impl<T: Float> Network<T> {
             });
         }
         Ok(x.len() / w)
+    }
+
+    fn build_folded(&self) -> Option<Folded<T>> {
+        let mut layers = Vec::new();
+        let mut pending: Option<AttentionParams> = None;
+        for op in &self.ops {
+            match *op {
+                Op::Linear {
+                    w,
+                    b,
+                    inp,
+                    out,
+                    act,
+                } => {
+                    let mut wv = self.params[w].value.clone();
+                    let mut bv = self.params[b].value.clone();
+                    if let Some(ix) = pending.take() {
+                        let g = self.params[ix.gamma].value[0];
+                        let w0 = &self.params[w].value;
+                        matmul(
+                            &mut wv,
+                            w0,
+                            &self.params[ix.value_w].value,
+                            out,
+                            inp,
+                            inp,
+                            false,
+                            false,
+                            g,
+                            true,
+                        );
+                        matmul(
+                            &mut bv,
+                            w0,
+                            &self.params[ix.value_b].value,
+                            out,
+                            1,
+                            inp,
+                            false,
+                            false,
+                            g,
+                            true,
+                        );
+                    }
+                    layers.push((wv, bv, inp, out, act));
+                }
+                Op::Attention { ix, .. } => {
+                    if pending.is_some() {
+                        return None;
+                    }
+                    pending = Some(ix);
+                }
+                Op::Dropout { .. } => {}
+            }
+        }
+        if pending.is_some() {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        let packed = if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()
+            && super::sgemm::available()
+        {
+            layers
+                .iter()
+                .map(|(w, _, inp, out, _)| {
+                    // SAFETY: T is f32.
+                    let w32 =
+                        unsafe { std::slice::from_raw_parts(w.as_ptr() as *const f32, w.len()) };
+                    super::sgemm::PackedB::from_transposed(w32, *out, *inp)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Some(Folded {
+            layers,
+            #[cfg(target_arch = "x86_64")]
+            packed,
+            buf_a: Vec::new(),
+            buf_b: Vec::new(),
+        })
+    }
+
+    /// Eval-mode forward through the folded stack (see [`Folded`]); built on demand.
+    fn forward_folded(&mut self, x: &[T], batch: usize) -> Result<&[T]> {
+        let n_out = batch * self.config.output;
+        let f = self
+            .folded
+            .as_mut()
+            .ok_or_else(|| NnError::Config("no folded inference weights".into()))?;
+        let mut cur = std::mem::take(&mut f.buf_a);
+        let mut next = std::mem::take(&mut f.buf_b);
+        cur.clear();
+        cur.extend_from_slice(x);
+        for (li, (w, b, inp, out, act)) in f.layers.iter().enumerate() {
+            if next.len() < batch * out {
+                next.resize(batch * out, T::ZERO);
+            }
+            #[cfg(target_arch = "x86_64")]
+            if batch > 16 && li < f.packed.len() {
+                // SAFETY: `packed` is only filled when T is f32.
+                let (c32, a32) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(next.as_mut_ptr() as *mut f32, next.len()),
+                        std::slice::from_raw_parts(cur.as_ptr() as *const f32, cur.len()),
+                    )
+                };
+                super::sgemm::gemm_packed(c32, a32, &f.packed[li], batch, 1.0, false);
+                act.forward_with_bias(&mut next[..batch * out], b);
+                std::mem::swap(&mut cur, &mut next);
+                continue;
+            }
+            let _ = li;
+            linear_forward(&cur, w, b, &mut next, batch, *inp, *out, *act);
+            std::mem::swap(&mut cur, &mut next);
+        }
+        f.buf_a = cur;
+        f.buf_b = next;
+        Ok(&f.buf_a[..n_out])
+    }
+
+    /// Eval-mode inference (no dropout). Bodies with attention blocks run the folded stack
+    /// (rebuilt after any parameter change); the result equals [`Network::forward`] with
+    /// `train = false` up to rounding. Keeps no activations for a backward pass.
+    pub fn predict(&mut self, x: &[T]) -> Result<&[T]> {
+        let batch = self.check_input(x)?;
+        if self.config.arch == Arch::AttentionMlp {
+            if self.folded.is_none() {
+                self.folded = self.build_folded();
+            }
+            if self.folded.is_some() {
+                return self.forward_folded(x, batch);
+            }
+        }
+        self.forward(x, false)
     }
 
     /// Forward pass over a batch (`x` is `rows x input`, row-major). `train` turns dropout on.

@@ -15,9 +15,14 @@ const NR: usize = 32;
 const KC: usize = 256;
 const MC: usize = 96;
 
-/// Whether this CPU can run the kernel.
+/// Whether this CPU can run the kernel (and `CILO_NN_NO_AVX512` is not set, which forces the
+/// `gemm` crate path for comparisons).
 pub fn available() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
+    static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *OK.get_or_init(|| {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::env::var_os("CILO_NN_NO_AVX512").is_none()
+    })
 }
 
 /// A strided read-only matrix view: element `(i, j)` at `ptr[i * rs + j * cs]`.
@@ -40,13 +45,18 @@ impl View<'_> {
 
 fn pack_b(b: View, pc: usize, kc: usize, n: usize, out: &mut Vec<f32>) {
     let panels = n.div_ceil(NR);
-    out.clear();
     out.resize(panels * kc * NR, 0.0);
+    out.truncate(panels * kc * NR);
     out.par_chunks_mut(kc * NR)
         .enumerate()
         .for_each(|(jp, dst)| {
             let j0 = jp * NR;
             let nr = NR.min(n - j0);
+            if nr < NR {
+                for d in dst.chunks_exact_mut(NR) {
+                    d[nr..].fill(0.0);
+                }
+            }
             if b.cs == 1 {
                 for p in 0..kc {
                     let row = (pc + p) * b.rs + j0;
@@ -77,7 +87,16 @@ fn pack_a(a: View, i0: usize, mc: usize, pc: usize, kc: usize, out: &mut [f32]) 
         let r0 = i0 + ip * MR;
         let mr = MR.min(i0 + mc - r0);
         let dst = &mut out[ip * kc * MR..(ip + 1) * kc * MR];
-        if a.cs == 1 {
+        if a.cs == 1 && mr == MR {
+            // Twelve contiguous row streams, written out k-major (sequential stores).
+            let rows: [&[f32]; MR] =
+                std::array::from_fn(|r| &a.data[(r0 + r) * a.rs + pc..(r0 + r) * a.rs + pc + kc]);
+            for (p, d) in dst.chunks_exact_mut(MR).enumerate() {
+                for (r, v) in d.iter_mut().enumerate() {
+                    *v = rows[r][p];
+                }
+            }
+        } else if a.cs == 1 {
             for r in 0..MR {
                 if r < mr {
                     let row = &a.data[(r0 + r) * a.rs + pc..(r0 + r) * a.rs + pc + kc];
@@ -89,6 +108,13 @@ fn pack_a(a: View, i0: usize, mc: usize, pc: usize, kc: usize, out: &mut [f32]) 
                         dst[p * MR + r] = 0.0;
                     }
                 }
+            }
+        } else if a.rs == 1 {
+            // A stored transposed: the MR values of one p are contiguous.
+            for (p, d) in dst.chunks_exact_mut(MR).enumerate() {
+                let src = (pc + p) * a.cs + r0;
+                d[..mr].copy_from_slice(&a.data[src..src + mr]);
+                d[mr..].fill(0.0);
             }
         } else {
             for p in 0..kc {
@@ -237,19 +263,23 @@ pub fn small_m_abt(
         unsafe { dot_rows(a, bt, k, m, j, &mut tmp[..m]) };
     };
     let mut cols = vec![0.0f32; n * m];
-    let par = n * k >= 1 << 16 && rayon::current_num_threads() > 1;
-    if par {
-        cols.par_chunks_mut(m).enumerate().for_each(|(j, o)| {
-            let mut tmp = [0.0f32; 16];
-            body(j, &mut tmp);
-            o.copy_from_slice(&tmp[..m]);
-        });
+    let threads = rayon::current_num_threads();
+    let per = if n * k >= 1 << 16 && threads > 1 {
+        n.div_ceil(threads)
     } else {
+        n
+    };
+    let run = |(ci, chunk): (usize, &mut [f32])| {
         let mut tmp = [0.0f32; 16];
-        for (j, o) in cols.chunks_mut(m).enumerate() {
-            body(j, &mut tmp);
+        for (jj, o) in chunk.chunks_mut(m).enumerate() {
+            body(ci * per + jj, &mut tmp);
             o.copy_from_slice(&tmp[..m]);
         }
+    };
+    if per < n {
+        cols.par_chunks_mut(per * m).enumerate().for_each(run);
+    } else {
+        run((0, &mut cols[..]));
     }
     for i in 0..m {
         for j in 0..n {
@@ -327,5 +357,127 @@ pub fn gemm(
     }
     if k == 0 && !accumulate {
         c[..m * n].fill(0.0);
+    }
+}
+
+/// A weight matrix packed once into the kernel's B-panel layout (for repeated inference).
+#[derive(Clone, Debug)]
+pub struct PackedB {
+    k: usize,
+    n: usize,
+    data: Vec<f32>,
+}
+
+impl PackedB {
+    /// Packs `B = bt^T` where `bt` is `n x k` row-major (a PyTorch weight `[out, in]`).
+    pub fn from_transposed(bt: &[f32], n: usize, k: usize) -> Self {
+        let panels = n.div_ceil(NR);
+        let mut data = Vec::with_capacity(k * panels * NR);
+        let view = View {
+            data: bt,
+            rs: 1,
+            cs: k,
+        };
+        let mut pc = 0;
+        let mut tmp = Vec::new();
+        while pc < k {
+            let kc = KC.min(k - pc);
+            pack_b(view, pc, kc, n, &mut tmp);
+            data.extend_from_slice(&tmp);
+            pc += kc;
+        }
+        PackedB { k, n, data }
+    }
+}
+
+struct SendPtr(*mut f32);
+// SAFETY: used only to hand disjoint column ranges of one output matrix to rayon tasks.
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+
+/// `C (m x n) = scale * A (m x k, row-major) * B (+ C)` with a pre-packed `B`.
+/// Small `m` splits the columns across threads; large `m` splits the rows.
+pub fn gemm_packed(c: &mut [f32], a: &[f32], b: &PackedB, m: usize, scale: f32, accumulate: bool) {
+    let (n, k) = (b.n, b.k);
+    assert!(available() && c.len() >= m * n && a.len() >= m * k);
+    if m == 0 || n == 0 {
+        return;
+    }
+    let panels = n.div_ceil(NR);
+    let threads = rayon::current_num_threads();
+    let av = View {
+        data: a,
+        rs: k,
+        cs: 1,
+    };
+    // Runs rows i0..i0+mc and panels jp0..jp1 over every K block.
+    let run =
+        |i0: usize, mc: usize, jp0: usize, jp1: usize, cptr: *mut f32, apack: &mut Vec<f32>| {
+            let mut pc = 0;
+            while pc < k {
+                let kc = KC.min(k - pc);
+                let bblock = &b.data[pc * panels * NR..(pc + kc) * panels * NR];
+                apack.resize(MC.div_ceil(MR) * MR * kc, 0.0);
+                pack_a(av, i0, mc, pc, kc, apack);
+                let load_c = accumulate || pc > 0;
+                for ip in 0..mc.div_ceil(MR) {
+                    let mr = MR.min(mc - ip * MR);
+                    for jp in jp0..jp1 {
+                        let nr = NR.min(n - jp * NR);
+                        // SAFETY: AVX-512F checked; panels hold kc*MR / kc*NR values; the C block
+                        // (rows i0+ip*MR.., columns jp*NR..) is inside `c` and owned by this task.
+                        unsafe {
+                            kernel(
+                                kc,
+                                apack.as_ptr().add(ip * kc * MR),
+                                bblock.as_ptr().add(jp * kc * NR),
+                                cptr.add((i0 + ip * MR) * n + jp * NR),
+                                n,
+                                mr,
+                                nr,
+                                scale,
+                                load_c,
+                            );
+                        }
+                    }
+                }
+                pc += kc;
+            }
+        };
+    let cptr = SendPtr(c.as_mut_ptr());
+    let big = m * n * k >= 1 << 18 && threads > 1;
+    if m <= MC {
+        let groups = if big { threads.min(panels) } else { 1 };
+        let per = panels.div_ceil(groups);
+        let cp = &cptr;
+        let task = move |g: usize| {
+            let mut ap = Vec::new();
+            let (jp0, jp1) = (g * per, ((g + 1) * per).min(panels));
+            if jp0 < jp1 {
+                run(0, m, jp0, jp1, cp.0, &mut ap);
+            }
+        };
+        if groups > 1 {
+            (0..groups).into_par_iter().for_each(task);
+        } else {
+            task(0);
+        }
+    } else {
+        let blocks = m.div_ceil(MC);
+        let cp = &cptr;
+        let task = move |bi: usize, ap: &mut Vec<f32>| {
+            let i0 = bi * MC;
+            run(i0, MC.min(m - i0), 0, panels, cp.0, ap);
+        };
+        if big {
+            (0..blocks)
+                .into_par_iter()
+                .for_each_init(Vec::new, |ap, bi| task(bi, ap));
+        } else {
+            let mut ap = Vec::new();
+            for bi in 0..blocks {
+                task(bi, &mut ap);
+            }
+        }
     }
 }

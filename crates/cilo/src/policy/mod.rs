@@ -7,6 +7,7 @@
 mod error;
 mod linear;
 mod mlp;
+mod noisy;
 pub mod pickle;
 mod random;
 mod torch;
@@ -21,6 +22,7 @@ use rand::RngCore;
 pub use error::PolicyError;
 pub use linear::LinearPolicy;
 pub use mlp::{Activation, Dense};
+pub use noisy::NoisyPolicy;
 pub use random::RandomPolicy;
 pub use torch::{load_state_dict, Tensor};
 pub use vecnorm::{load_vecnormalize, ObsNormalizer};

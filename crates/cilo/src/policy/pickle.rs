@@ -11,6 +11,10 @@ use super::error::PolicyError;
 
 /// Most stack entries or memo slots a pickle may create (ours use a few thousand).
 const MAX_ITEMS: usize = 1 << 20;
+/// Most operations that put values inside other values (tuples, calls, appends, BUILD). This
+/// bounds the nesting depth, so dropping a hostile deeply nested value cannot overflow the stack;
+/// a state dict needs about ten per tensor, a VecNormalize file a few hundred.
+const MAX_NESTING_OPS: usize = 20_000;
 
 /// A global (`module.name`) that a pickle may reference.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -155,6 +159,7 @@ struct Machine<'a> {
     marks: Vec<usize>,
     memo: std::collections::HashMap<u32, Value>,
     allow_persid: bool,
+    nesting_ops: usize,
 }
 
 impl Machine<'_> {
@@ -202,7 +207,8 @@ impl Machine<'_> {
             .iter()
             .position(|&b| b == b'\n')
             .ok_or_else(|| self.err("unterminated line"))?;
-        let s = String::from_utf8(rest[..end].to_vec()).map_err(|_| self.err("line is not UTF-8"))?;
+        let s =
+            String::from_utf8(rest[..end].to_vec()).map_err(|_| self.err("line is not UTF-8"))?;
         self.pos += end + 1;
         Ok(s)
     }
@@ -238,7 +244,10 @@ impl Machine<'_> {
     }
 
     fn pop_mark(&mut self) -> Result<Vec<Value>, PolicyError> {
-        let m = self.marks.pop().ok_or_else(|| self.err("no MARK on the stack"))?;
+        let m = self
+            .marks
+            .pop()
+            .ok_or_else(|| self.err("no MARK on the stack"))?;
         Ok(self.stack.split_off(m))
     }
 
@@ -260,7 +269,12 @@ impl Machine<'_> {
         self.push(v)
     }
 
-    fn global(&mut self, module: String, name: String, allow: &dyn Allow) -> Result<(), PolicyError> {
+    fn global(
+        &mut self,
+        module: String,
+        name: String,
+        allow: &dyn Allow,
+    ) -> Result<(), PolicyError> {
         if !allow.allows(&module, &name) {
             return Err(PolicyError::ForbiddenGlobal {
                 file: self.file.to_string(),
@@ -291,7 +305,7 @@ impl Machine<'_> {
     }
 
     fn set_items(&mut self, items: Vec<Value>) -> Result<(), PolicyError> {
-        if items.len() % 2 != 0 {
+        if items.len() & 1 == 1 {
             return Err(self.err("odd number of items for SETITEMS"));
         }
         let target = self.top()?.clone();
@@ -316,6 +330,18 @@ impl Machine<'_> {
         loop {
             let at = self.pos;
             let op = self.u8()?;
+            if matches!(
+                op,
+                b't' | 0x85
+                    ..=0x87 | b'l' | b'a' | b'e' | b'd' | b's' | b'u' | b'R' | 0x81 | b'b' | b'Q'
+            ) {
+                self.nesting_ops += 1;
+                if self.nesting_ops > MAX_NESTING_OPS {
+                    return Err(self.err(format!(
+                        "more than {MAX_NESTING_OPS} nesting operations; refusing"
+                    )));
+                }
+            }
             match op {
                 0x80 => {
                     let v = self.u8()?; // PROTO
@@ -484,7 +510,9 @@ impl Machine<'_> {
                     let f = self.pop()?;
                     let args = match args {
                         Value::Tuple(t) => t.as_ref().clone(),
-                        other => return Err(self.err(format!("REDUCE arguments are a {}", other.kind()))),
+                        other => {
+                            return Err(self.err(format!("REDUCE arguments are a {}", other.kind())))
+                        }
                     };
                     self.call(f, args)?
                 }
@@ -577,6 +605,7 @@ pub fn unpickle(
         marks: Vec::new(),
         memo: std::collections::HashMap::new(),
         allow_persid,
+        nesting_ops: 0,
     };
     m.run(allow)
 }

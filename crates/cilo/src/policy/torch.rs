@@ -101,14 +101,14 @@ impl Loader<'_> {
         }
         let entry = format!("{}data/{key}", self.prefix);
         let needed = (numel as u64).saturating_mul(ty.size() as u64);
-        let declared = self
-            .zip
-            .by_name(&entry)
-            .map(|e| e.size())
-            .map_err(|_| PolicyError::Missing {
-                file: self.file.to_string(),
-                what: format!("storage entry '{entry}'"),
-            })?;
+        let declared =
+            self.zip
+                .by_name(&entry)
+                .map(|e| e.size())
+                .map_err(|_| PolicyError::Missing {
+                    file: self.file.to_string(),
+                    what: format!("storage entry '{entry}'"),
+                })?;
         if needed > declared {
             return Err(PolicyError::TooLarge {
                 file: self.file.to_string(),
@@ -117,7 +117,8 @@ impl Loader<'_> {
                 available: declared,
             });
         }
-        let bytes = zipread::read_entry(&mut self.zip, &entry, self.file, zipread::MAX_ENTRY_BYTES)?;
+        let bytes =
+            zipread::read_entry(&mut self.zip, &entry, self.file, zipread::MAX_ENTRY_BYTES)?;
         self.storages.insert(key.clone(), (ty, numel, bytes));
         Ok(key)
     }
@@ -145,9 +146,7 @@ impl Loader<'_> {
         }
         let pid = match &args[0] {
             Value::PersId(p) => p.as_ref().clone(),
-            other => {
-                return Err(self.invalid(format!("'{name}': storage is a {}", other.kind())))
-            }
+            other => return Err(self.invalid(format!("'{name}': storage is a {}", other.kind()))),
         };
         let key = self.storage(&pid)?;
         let ints = |v: &Value, what: &str| -> Result<Vec<usize>, PolicyError> {
@@ -192,7 +191,9 @@ impl Loader<'_> {
                 last = last.saturating_add((d as u64 - 1).saturating_mul(s as u64));
             }
             if last >= numel as u64 {
-                return Err(too_large(last.saturating_add(1).saturating_mul(ty.size() as u64)));
+                return Err(too_large(
+                    last.saturating_add(1).saturating_mul(ty.size() as u64),
+                ));
             }
         }
         let read = |i: usize| -> f64 {

@@ -29,9 +29,13 @@ impl ObsNormalizer {
 fn vecnorm_allowed(module: &str, name: &str) -> bool {
     matches!(
         (module, name),
-        ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize")
-            | ("stable_baselines3.common.running_mean_std", "RunningMeanStd")
-            | ("gym.spaces.box", "Box")
+        (
+            "stable_baselines3.common.vec_env.vec_normalize",
+            "VecNormalize"
+        ) | (
+            "stable_baselines3.common.running_mean_std",
+            "RunningMeanStd"
+        ) | ("gym.spaces.box", "Box")
             | ("gymnasium.spaces.box", "Box")
             | ("numpy.core.multiarray", "_reconstruct")
             | ("numpy._core.multiarray", "_reconstruct")
@@ -70,13 +74,19 @@ fn class_name(v: &Value) -> Option<String> {
 /// Decodes a pickled numpy array (`_reconstruct` + BUILD state) to f64.
 pub fn ndarray_f64(v: &Value, file: &str, what: &str) -> Result<Vec<f64>, PolicyError> {
     if class_name(v).as_deref() != Some("_reconstruct") {
-        return Err(invalid(file, format!("{what} is a {}, not a numpy array", v.kind())));
+        return Err(invalid(
+            file,
+            format!("{what} is a {}, not a numpy array", v.kind()),
+        ));
     }
     let st = state(v)
         .and_then(|s| s.items())
         .ok_or_else(|| invalid(file, format!("{what}: numpy array without state")))?;
     let [_version, shape, dtype, fortran, raw] = st.as_slice() else {
-        return Err(invalid(file, format!("{what}: unexpected numpy array state")));
+        return Err(invalid(
+            file,
+            format!("{what}: unexpected numpy array state"),
+        ));
     };
     let shape: Vec<usize> = shape
         .items()
@@ -87,10 +97,17 @@ pub fn ndarray_f64(v: &Value, file: &str, what: &str) -> Result<Vec<f64>, Policy
         })
         .ok_or_else(|| invalid(file, format!("{what}: bad shape")))?;
     if matches!(fortran, Value::Bool(true)) && shape.iter().filter(|&&d| d > 1).count() > 1 {
-        return Err(invalid(file, format!("{what}: Fortran-order arrays are not supported")));
+        return Err(invalid(
+            file,
+            format!("{what}: Fortran-order arrays are not supported"),
+        ));
     }
     let descr = match dtype {
-        Value::Object(o) => o.borrow().args.first().and_then(|a| a.as_str().map(str::to_string)),
+        Value::Object(o) => o
+            .borrow()
+            .args
+            .first()
+            .and_then(|a| a.as_str().map(str::to_string)),
         _ => None,
     }
     .ok_or_else(|| invalid(file, format!("{what}: bad dtype")))?;
@@ -109,7 +126,10 @@ pub fn ndarray_f64(v: &Value, file: &str, what: &str) -> Result<Vec<f64>, Policy
         }
     };
     if order == ">" {
-        return Err(invalid(file, format!("{what}: big-endian arrays are not supported")));
+        return Err(invalid(
+            file,
+            format!("{what}: big-endian arrays are not supported"),
+        ));
     }
     let bytes = match raw {
         Value::Bytes(b) => b.clone(),
@@ -143,18 +163,19 @@ pub fn ndarray_f64(v: &Value, file: &str, what: &str) -> Result<Vec<f64>, Policy
 pub fn load_vecnormalize(bytes: &[u8], file: &str) -> Result<Option<ObsNormalizer>, PolicyError> {
     let root = unpickle(bytes, file, &vecnorm_allowed, false)?;
     if class_name(&root).as_deref() != Some("VecNormalize") {
-        return Err(invalid(file, format!("holds a {}, expected a VecNormalize", root.kind())));
+        return Err(invalid(
+            file,
+            format!("holds a {}, expected a VecNormalize", root.kind()),
+        ));
     }
     let st = state(&root).ok_or_else(|| invalid(file, "VecNormalize without state"))?;
     if matches!(st.get("norm_obs"), Some(Value::Bool(false))) {
         return Ok(None);
     }
-    let rms = st
-        .get("obs_rms")
-        .ok_or_else(|| PolicyError::Missing {
-            file: file.to_string(),
-            what: "attribute 'obs_rms'".into(),
-        })?;
+    let rms = st.get("obs_rms").ok_or_else(|| PolicyError::Missing {
+        file: file.to_string(),
+        what: "attribute 'obs_rms'".into(),
+    })?;
     let rms_state = state(&rms).ok_or_else(|| invalid(file, "obs_rms has no state"))?;
     let field = |k: &str| {
         rms_state.get(k).ok_or_else(|| PolicyError::Missing {
@@ -165,7 +186,10 @@ pub fn load_vecnormalize(bytes: &[u8], file: &str) -> Result<Option<ObsNormalize
     let mean = ndarray_f64(&field("mean")?, file, "obs_rms.mean")?;
     let var = ndarray_f64(&field("var")?, file, "obs_rms.var")?;
     if mean.len() != var.len() {
-        return Err(invalid(file, "obs_rms.mean and obs_rms.var differ in length"));
+        return Err(invalid(
+            file,
+            "obs_rms.mean and obs_rms.var differ in length",
+        ));
     }
     let num = |k: &str, default: f64| st.get(k).and_then(|v| v.as_f64()).unwrap_or(default);
     Ok(Some(ObsNormalizer {

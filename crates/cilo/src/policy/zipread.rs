@@ -45,7 +45,9 @@ pub fn open<R: Read + Seek>(r: R, file: &str) -> Result<ZipArchive<R>, PolicyErr
 
 /// Names of all entries.
 pub fn names<R: Read + Seek>(z: &ZipArchive<R>) -> Vec<String> {
-    z.file_names().filter_map(|n| n.ok().map(|c| c.into_owned())).collect()
+    z.file_names()
+        .filter_map(|n| n.ok().map(|c| c.into_owned()))
+        .collect()
 }
 
 /// Reads one entry fully, refusing sizes above `limit` before allocating.

@@ -136,7 +136,10 @@ fn space_bounds(
     };
     let (low, high) = (get("low")?, get("high")?);
     if low.len() != high.len() {
-        return Err(invalid(file, format!("{key}: low and high differ in length")));
+        return Err(invalid(
+            file,
+            format!("{key}: low and high differ in length"),
+        ));
     }
     Ok((low, high))
 }
@@ -186,7 +189,11 @@ fn detect_algo(data: &serde_json::Value, path: &Path, file: &str) -> Result<Algo
     }
 }
 
-fn activation_of(data: &serde_json::Value, default: Activation, file: &str) -> Result<Activation, PolicyError> {
+fn activation_of(
+    data: &serde_json::Value,
+    default: Activation,
+    file: &str,
+) -> Result<Activation, PolicyError> {
     match data.pointer("/policy_kwargs/activation_fn") {
         None => Ok(default),
         Some(v) => {
@@ -284,12 +291,20 @@ impl ZooPolicy {
                 )
             }
         };
-        let first = hidden.first().or(head.first()).ok_or_else(|| PolicyError::Unsupported {
-            file: file.clone(),
-            reason: format!("no actor layers found for {algo:?}"),
-        })?;
+        let first = hidden
+            .first()
+            .or(head.first())
+            .ok_or_else(|| PolicyError::Unsupported {
+                file: file.clone(),
+                reason: format!("no actor layers found for {algo:?}"),
+            })?;
         let agent_obs_dim = first.inputs;
-        for w in hidden.iter().chain(head.iter()).collect::<Vec<_>>().windows(2) {
+        for w in hidden
+            .iter()
+            .chain(head.iter())
+            .collect::<Vec<_>>()
+            .windows(2)
+        {
             if w[0].outputs != w[1].inputs {
                 return Err(invalid(&sd_file, "actor layers do not chain"));
             }

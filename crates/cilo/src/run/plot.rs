@@ -118,7 +118,9 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cilo-plot-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("curves.png");
-        let p: Vec<(f64, f64)> = (0..20).map(|i| (i as f64, (i as f64 / 10.0).tanh())).collect();
+        let p: Vec<(f64, f64)> = (0..20)
+            .map(|i| (i as f64, (i as f64 / 10.0).tanh()))
+            .collect();
         let aer: Vec<(f64, f64)> = p.iter().map(|&(x, y)| (x, 1000.0 * y)).collect();
         draw_png(
             &path,
@@ -126,12 +128,18 @@ mod tests {
                 Panel {
                     title: "P",
                     y_label: "P",
-                    curves: vec![Curve { label: "cilo", points: &p }],
+                    curves: vec![Curve {
+                        label: "cilo",
+                        points: &p,
+                    }],
                 },
                 Panel {
                     title: "AER",
                     y_label: "return",
-                    curves: vec![Curve { label: "cilo", points: &aer }],
+                    curves: vec![Curve {
+                        label: "cilo",
+                        points: &aer,
+                    }],
                 },
             ],
         )

@@ -36,7 +36,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{} checkpoint (after {} iterations), {} episodes:",
             e.checkpoint, e.iteration, e.episodes
         );
-        println!("  P   {:.4} +- {:.4}   AER {:.2} +- {:.2}", e.p_mean, e.p_std, e.aer_mean, e.aer_std);
+        println!(
+            "  P   {:.4} +- {:.4}   AER {:.2} +- {:.2}",
+            e.p_mean, e.p_std, e.aer_mean, e.aer_std
+        );
         println!(
             "  top 10: P {:.4} +- {:.4}   AER {:.2}",
             e.p_top10_mean, e.p_top10_std, e.aer_top10_mean

@@ -1,6 +1,8 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod collect;
+pub mod demo;
 pub mod envs;
 pub mod eval;
 pub mod replay;

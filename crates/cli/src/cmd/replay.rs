@@ -24,9 +24,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let arrays = read_npz(&args.input)?;
     let mut env = envs::make(&args.env)?;
     let get = |key: &str| -> anyhow::Result<&NpyArray> {
-        arrays
-            .get(key)
-            .with_context(|| format!("{file}: missing key '{key}' (expected qpos0, qvel0, actions)"))
+        arrays.get(key).with_context(|| {
+            format!("{file}: missing key '{key}' (expected qpos0, qvel0, actions)")
+        })
     };
     let vector = |key: &str, len: usize| -> anyhow::Result<Vec<f64>> {
         let a = get(key)?;

@@ -38,7 +38,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             other
         ),
     };
-    let context = || format!("{}: paths of shape ({batch}, {n}, {d})", args.input.display());
+    let context = || {
+        format!(
+            "{}: paths of shape ({batch}, {n}, {d})",
+            args.input.display()
+        )
+    };
     let out = match &input.data {
         ArrayData::F64(x) => NpyArray::from_f64(
             out_shape(&args, batch, d)?,

@@ -2,7 +2,8 @@
 
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::{add_uniform, control_cost, write_pos_vel, RewardTerms, Task};
+use crate::env::RewardTerms;
+use crate::gym_env::{add_uniform, control_cost, write_pos_vel, Task};
 use crate::params::{def, ParamDef, Params, Value};
 use crate::sim::Sim;
 

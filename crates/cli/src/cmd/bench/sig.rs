@@ -34,11 +34,41 @@ struct Workload {
 }
 
 const WORKLOADS: &[Workload] = &[
-    Workload { name: "W1", batch: 10, n: 1000, d: 111, depth: 2 },
-    Workload { name: "W2", batch: 10, n: 1000, d: 11, depth: 4 },
-    Workload { name: "W3", batch: 10, n: 1000, d: 17, depth: 4 },
-    Workload { name: "W4", batch: 1000, n: 100, d: 11, depth: 4 },
-    Workload { name: "W5", batch: 100, n: 1000, d: 4, depth: 4 },
+    Workload {
+        name: "W1",
+        batch: 10,
+        n: 1000,
+        d: 111,
+        depth: 2,
+    },
+    Workload {
+        name: "W2",
+        batch: 10,
+        n: 1000,
+        d: 11,
+        depth: 4,
+    },
+    Workload {
+        name: "W3",
+        batch: 10,
+        n: 1000,
+        d: 17,
+        depth: 4,
+    },
+    Workload {
+        name: "W4",
+        batch: 1000,
+        n: 100,
+        d: 11,
+        depth: 4,
+    },
+    Workload {
+        name: "W5",
+        batch: 100,
+        n: 1000,
+        d: 4,
+        depth: 4,
+    },
 ];
 
 /// A random walk with uniform steps in (-0.05, 0.05), from a fixed xorshift seed.

@@ -1,0 +1,128 @@
+//! Short runs that show learning, not just running, and that a resumed run is the same run.
+
+use std::path::Path;
+
+use cilo::algo::{evaluate, Trainer};
+use cilo::config::Config;
+use cilo::data::{collect_random, Dataset};
+use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
+
+fn run(dir: &Path, overrides: &[&str]) -> f64 {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    run_demo(dir, &overrides, 2, |_| {}, |_| {}).unwrap();
+    evaluate(dir, "best", 20, 2).unwrap().p_mean
+}
+
+#[test]
+fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = run(&tmp.path().join("cilo"), &["iterations=2"]);
+    assert!(p >= 0.9, "CILO's P after the demo's budget: {p}");
+    // Trained towards uniform-random actions instead of M's labels: same loop, no learning.
+    let broken = run(
+        &tmp.path().join("broken"),
+        &["iterations=2", "pi.targets=\"uniform-random\""],
+    );
+    assert!(broken < 0.5, "the broken variant's P: {broken}");
+}
+
+/// A small, fast configuration of the full loop (D included).
+fn small_config(iterations: usize) -> Config {
+    let o: Vec<String> = [
+        format!("iterations={iterations}"),
+        "random_pool.steps=3000".into(),
+        "random_pool.train=2000".into(),
+        "rollout_episodes=6".into(),
+        "m.hidden=32".into(),
+        "pi.hidden=32".into(),
+        "pi.repeat=1".into(),
+        "m.batch=256".into(),
+        "pi.batch=256".into(),
+        "d.depth=3".into(),
+        "admission.rule=\"all-then-fooled\"".into(),
+        "admission.until=2".into(),
+    ]
+    .into();
+    Config::resolve("paper", DEMO_ENV, None, &o).unwrap()
+}
+
+fn data() -> (Dataset, Dataset) {
+    (
+        demo_expert(0).unwrap(),
+        collect_random(DEMO_ENV, 3000, 0).unwrap(),
+    )
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let straight = tmp.path().join("straight");
+    let mut t = Trainer::create(small_config(4), &straight, &expert, &random, 1).unwrap();
+    t.run(|_| {}).unwrap();
+    drop(t);
+
+    let interrupted = tmp.path().join("interrupted");
+    let mut t = Trainer::create(small_config(4), &interrupted, &expert, &random, 1).unwrap();
+    t.run_for(2, |_| {}).unwrap();
+    drop(t); // as if killed after the second checkpoint
+    let mut t = Trainer::resume(&interrupted, 1).unwrap();
+    assert_eq!(t.progress.iteration, 2);
+    t.run(|_| {}).unwrap();
+    drop(t);
+
+    for file in [
+        "m.safetensors",
+        "pi.safetensors",
+        "d.safetensors",
+        "is.npz",
+        "pi.adam.safetensors",
+    ] {
+        let a = std::fs::read(straight.join("checkpoints/last").join(file)).unwrap();
+        let b = std::fs::read(interrupted.join("checkpoints/last").join(file)).unwrap();
+        assert!(
+            a == b,
+            "{file} differs between the straight and the resumed run"
+        );
+    }
+    let rows = |d: &Path| {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(rows(&straight), 5);
+    assert_eq!(rows(&interrupted), 5);
+}
+
+#[test]
+fn a_run_directory_is_never_reused_and_bad_inputs_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let dir = tmp.path().join("run");
+    let t = Trainer::create(small_config(1), &dir, &expert, &random, 1).unwrap();
+    drop(t);
+    let e = Trainer::create(small_config(1), &dir, &expert, &random, 1)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("--resume"), "{e}");
+
+    // An expert of another environment.
+    let hopper = collect_random("Hopper-v5", 200, 0).unwrap();
+    let e = Trainer::create(small_config(1), &tmp.path().join("x"), &hopper, &random, 1)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("11"), "{e}");
+
+    // A corrupt checkpoint.
+    let mut t = Trainer::resume(&dir, 1).unwrap();
+    t.run(|_| {}).unwrap();
+    drop(t);
+    std::fs::write(
+        dir.join("checkpoints/last/pi.safetensors"),
+        b"not a checkpoint",
+    )
+    .unwrap();
+    let e = Trainer::resume(&dir, 1).err().unwrap();
+    assert!(e.to_string().contains("checkpoint"), "{e}");
+}
