@@ -9,12 +9,13 @@ Setup (once):
 
 Run from the repository root:
     /work/venv-pathsig/bin/python bench/pathsig_peers.py [--threads 1,2] [--reps 7]
-        [--rust-bin target/release/cilo] [--rust-example] [--no-iisignature]
+        [--rust-bin target/release/cilo] [--rust-example] [--no-iisignature] [--rounds 3]
 
 By default the Rust side is `cargo run --release -p cilo-cli -- bench sig --json --threads T`;
 `--rust-bin PATH` runs an already built `cilo` binary instead, and `--rust-example` runs
 `cargo run --release -p pathsig --example sigbench -- T REPS` (same workloads, no CLI).
-Each timing is the median of `--reps` runs after one warm-up. Ratios are peer time / Rust
+Each timing is the median of `--reps` runs after one warm-up; workloads are interleaved
+(Rust, then the peers, per workload) and with `--rounds R` each timing keeps its best median. Ratios are peer time / Rust
 time, so a ratio above 1 means Rust is faster. The load average is printed, since the
 numbers are only comparable when the machine is otherwise idle.
 """
@@ -118,15 +119,26 @@ def main():
     ap.add_argument("--rust-example", action="store_true",
                     help="use the pathsig sigbench example instead of the CLI")
     ap.add_argument("--no-iisignature", action="store_true")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="repeat everything and keep each timing's best median (less noise)")
     args = ap.parse_args()
-    args.cases = [c for c in args.cases.split(",") if c]
+    wanted = [c for c in args.cases.split(",") if c]
     threads_list = [int(t) for t in args.threads.split(",")]
 
     print(f"load average before: {os.getloadavg()}", file=sys.stderr)
-    rust = {}
-    for t in threads_list:
-        rust.update(run_rust(args, t))
-    peers = time_peers(args, threads_list)
+    rust, peers = {}, {}
+    best = lambda d, k, v: d.__setitem__(k, min(v, d.get(k, float("inf"))))
+    for _ in range(args.rounds):
+        # Interleaved per workload, so that Rust and its peers see the same machine load.
+        for name, *_ in WORKLOADS:
+            if wanted and name not in wanted:
+                continue
+            args.cases = [name]
+            for t in threads_list:
+                for k, v in run_rust(args, t).items():
+                    best(rust, k, v)
+            for k, v in time_peers(args, threads_list).items():
+                best(peers, k, v)
     print(f"load average after: {os.getloadavg()}", file=sys.stderr)
 
     hdr = f"{'case':<4} {'dtype':<5} {'thr':>3} {'rust_ms':>9} {'pysiglib_ms':>11} " \

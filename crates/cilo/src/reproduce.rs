@@ -190,11 +190,7 @@ pub fn reproduce(
     Ok(rows)
 }
 
-fn write_results(
-    out: &Path,
-    rows: &[ResultRow],
-    curves: &Curves,
-) -> Result<(), TrainError> {
+fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
         "task,method,seeds,p_mean,p_std,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",

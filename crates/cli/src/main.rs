@@ -22,6 +22,8 @@ enum Command {
     Train(cmd::train::Args),
     /// Evaluate a run's policy: P and AER over fresh episodes.
     Eval(cmd::eval::Args),
+    /// Reproduce the paper: every task x method x seed, the results table and the curves.
+    Reproduce(cmd::reproduce::Args),
     /// List the environments with their observation and action sizes and bounds.
     Envs(cmd::envs::Args),
     /// Replay an action sequence from a given state and record what the environment returns.
@@ -40,6 +42,7 @@ fn main() -> std::process::ExitCode {
         Command::Collect(args) => cmd::collect::run(args),
         Command::Train(args) => cmd::train::run(args),
         Command::Eval(args) => cmd::eval::run(args),
+        Command::Reproduce(args) => cmd::reproduce::run(args),
         Command::Envs(args) => cmd::envs::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Signature(args) => cmd::signature::run(args),

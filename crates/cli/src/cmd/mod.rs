@@ -6,6 +6,7 @@ pub mod demo;
 pub mod envs;
 pub mod eval;
 pub mod replay;
+pub mod reproduce;
 pub mod signature;
 pub mod train;
 

@@ -1,0 +1,117 @@
+//! `cilo reproduce`: every task x method x seed, then the results table and the curves.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use cilo::reproduce::{reproduce, Plan};
+
+/// Arguments of `cilo reproduce`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Tasks (comma-separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "Hopper-v5,HalfCheetah-v5,Ant-v5,Swimmer-v5,InvertedPendulum-v5"
+    )]
+    tasks: Vec<String>,
+    /// Methods (comma-separated): cilo, bc, bco, cilo-no-d, cilo-greedy.
+    #[arg(long, value_delimiter = ',', default_value = "cilo,bc,bco")]
+    methods: Vec<String>,
+    /// Seeds per task and method (0..N).
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Iterations per run (default: the preset's, 1000).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Preset.
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// Directory with one expert file per task, named `TASK_*.npz` (e.g. `Hopper-v5_trpo.npz`).
+    #[arg(long)]
+    experts: PathBuf,
+    /// Evaluation episodes of each seed's best checkpoint.
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// `key=value` overrides for every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output directory (re-running skips finished runs and resumes interrupted ones).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `cilo reproduce`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    super::init_threads(args.threads)?;
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let experts = args
+        .tasks
+        .iter()
+        .map(|t| expert_file(&args.experts, t))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let plan = Plan {
+        tasks: args.tasks,
+        methods: args.methods,
+        seeds: args.seeds,
+        iterations: args.iterations,
+        preset: args.preset,
+        experts,
+        eval_episodes: args.episodes,
+        threads,
+        overrides: args.set,
+    };
+    let rows = reproduce(
+        &plan,
+        &args.out,
+        |line| eprintln!("{line}"),
+        |label, row| {
+            if row.iteration % 10 == 0 {
+                eprintln!(
+                    "  {label}: iteration {} P {:.3} AER {:.1} |I_s| {}",
+                    row.iteration, row.p_mean, row.aer_mean, row.is_size
+                );
+            }
+        },
+    )?;
+    let md = std::fs::read_to_string(args.out.join("results.md"))
+        .with_context(|| format!("reading {}", args.out.join("results.md").display()))?;
+    println!("{md}");
+    eprintln!(
+        "{} rows; {} and {} written",
+        rows.len(),
+        args.out.join("results.csv").display(),
+        args.out.join("curves.png").display()
+    );
+    Ok(())
+}
+
+/// The one `TASK_*.npz` in `dir`.
+fn expert_file(dir: &Path, task: &str) -> anyhow::Result<PathBuf> {
+    let prefix = format!("{task}_");
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading the experts directory {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(&prefix) && n.ends_with(".npz"))
+        })
+        .collect();
+    found.sort();
+    match found.len() {
+        1 => Ok(found.remove(0)),
+        0 => bail!(
+            "{}: no expert file {prefix}*.npz for task {task}",
+            dir.display()
+        ),
+        _ => bail!(
+            "{}: several expert files for {task}: {:?}; keep one",
+            dir.display(),
+            found
+        ),
+    }
+}
