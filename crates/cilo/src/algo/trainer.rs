@@ -233,6 +233,9 @@ impl Trainer {
             let start = Instant::now();
             let mut row = self.iterate()?;
             row.secs_total = start.elapsed().as_secs_f64();
+            // The row goes to the log before the checkpoint: a run killed in between resumes
+            // from the previous checkpoint, dropping this row and computing it again.
+            self.record(&row)?;
             self.progress.iteration += 1;
             self.progress.env_steps = row.env_steps;
             let ckpts = self.dir.join(files::CHECKPOINTS);
@@ -253,7 +256,6 @@ impl Trainer {
                 &self.norm,
                 &self.progress,
             )?;
-            self.record(&row)?;
             on_iteration(&row);
         }
         Ok(())

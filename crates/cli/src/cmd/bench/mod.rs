@@ -1,6 +1,7 @@
 //! `cilo bench ...`: timing commands.
 
 pub mod envs;
+pub mod iteration;
 pub mod nn;
 pub mod sig;
 
@@ -15,6 +16,8 @@ pub enum BenchCommand {
     Envs(envs::Args),
     /// Training and inference of the networks M, pi and D.
     Nn(nn::Args),
+    /// One full CILO iteration of a preset, by phase.
+    Iteration(iteration::Args),
 }
 
 /// Runs one benchmark.
@@ -23,5 +26,6 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Sig(a) => sig::run(a),
         BenchCommand::Envs(a) => envs::run(a),
         BenchCommand::Nn(a) => nn::run(a),
+        BenchCommand::Iteration(a) => iteration::run(a),
     }
 }
