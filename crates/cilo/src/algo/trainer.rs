@@ -12,7 +12,7 @@ use super::transitions::{Normaliser, Transitions};
 use super::TrainError;
 use crate::config::{Config, DiscriminatorArch, Loss as CfgLoss, Method};
 use crate::data::{Dataset, Layout};
-use crate::nn::{AdamConfig, Loss, Model, NetConfig, TrainConfig};
+use crate::nn::{AdamConfig, Loss, Model, NetConfig, StateStorage, TrainConfig};
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 use crate::run::tensorboard::EventWriter;
@@ -388,6 +388,9 @@ fn loss_of(l: CfgLoss) -> Loss {
     }
 }
 
+/// Parameters at least this large keep D's Adam moments in a file (16M elements = 64 MB each).
+const D_FILE_STATE_MIN: usize = 1 << 24;
+
 /// Builds M, pi and D for a configuration (seeded from `cfg.seed`).
 pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Nets, TrainError> {
     let uses_m = cfg.method != Method::Bc;
@@ -419,10 +422,14 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         }
         .with_seed(cfg.seed.wrapping_mul(3) + 3);
         net.dropout = cfg.d.dropout;
-        Some(Model::new(
-            net,
-            TrainConfig::new(Loss::CrossEntropy, cfg.d.lr),
-        )?)
+        let mut train = TrainConfig::new(Loss::CrossEntropy, cfg.d.lr);
+        // Adam's moments of a large first layer (HalfCheetah at depth 4: 88,740 x 512) live in an
+        // unlinked temporary file rather than in the process (same values, bit for bit).
+        train.adam = AdamConfig::new(cfg.d.lr).with_state(StateStorage::File {
+            dir: std::env::temp_dir(),
+            min_len: D_FILE_STATE_MIN,
+        });
+        Some(Model::new(net, train)?)
     } else {
         None
     };

@@ -166,7 +166,8 @@ mod tests {
         assert!((n.std[0] - (8.0f32 / 3.0).sqrt()).abs() < 1e-6);
         assert_eq!(n.std[1], 1e-6);
         let z = n.apply(&a);
-        assert!((z[0] + z[2]).abs() < 1e-6 && z[1] == 0.0);
+        let zb = n.apply(&b);
+        assert!((z[0] + zb[0]).abs() < 1e-6 && z[1] == 0.0 && z[2] == 0.0);
     }
 
     #[test]
