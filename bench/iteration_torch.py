@@ -275,6 +275,15 @@ def main():
             c = rows["cilo"][ph]
             line += f"{c:>10.3f}{py[ph] / max(c, 1e-9):>8.2f}"
         print(line)
+    print(f"rollout steps: PyTorch {py['rollout_steps']}" + (f", cilo {rows['cilo']['rollout_steps']}" if args.cilo else ""))
+    if args.cilo:
+        per_py = py["secs_rollout"] / max(py["rollout_steps"], 1)
+        per_c = rows["cilo"]["secs_rollout"] / max(rows["cilo"]["rollout_steps"], 1)
+        print(f"rollout time per step: PyTorch {per_py * 1e6:.0f} us, cilo {per_c * 1e6:.1f} us, ratio {per_py / per_c:.1f}")
+        # The policies differ (fresh initialisations), so their episodes differ in length: the
+        # like-for-like total counts the rollouts at cilo's per-step cost over PyTorch's steps.
+        adj = rows["cilo"]["secs_total"] - rows["cilo"]["secs_rollout"] + per_c * py["rollout_steps"]
+        print(f"total with rollouts at equal steps: PyTorch {py['secs_total']:.2f} s, cilo {adj:.2f} s, ratio {py['secs_total'] / adj:.2f}")
     print(f"peak memory: PyTorch {py['peak_mb']:.0f} MB" + (f", cilo {rows['cilo']['peak_mb']:.0f} MB" if args.cilo else ""))
 
 

@@ -55,18 +55,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&tmp);
     result?;
     let peak_mb = cilo::reproduce::peak_rss_mb();
+    let mut steps_before = random.len() as u64;
     for r in &rows {
+        let rollout_steps = r.env_steps - steps_before;
+        steps_before = r.env_steps;
         if args.json {
             println!(
                 "{}",
                 json!({"env": args.env, "preset": args.preset, "iteration": r.iteration, "threads": threads,
                        "secs_m": r.secs_m, "secs_pi": r.secs_pi, "secs_rollout": r.secs_rollout,
                        "secs_d": r.secs_d, "secs_total": r.secs_total, "is_size": r.is_size,
+                       "rollout_steps": rollout_steps,
                        "peak_mb": peak_mb})
             );
         } else {
             println!(
-                "{} {} iteration {}: total {:.2} s = M {:.2} + label & pi {:.2} + rollouts {:.2} + D {:.2} (+ {:.2} checkpoint/log); |I_s| {}",
+                "{} {} iteration {}: total {:.2} s = M {:.2} + label & pi {:.2} + rollouts {:.2} ({rollout_steps} steps) + D {:.2} (+ {:.2} checkpoint/log); |I_s| {}",
                 args.env,
                 args.preset,
                 r.iteration,
