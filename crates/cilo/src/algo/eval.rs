@@ -7,10 +7,8 @@ use serde::Serialize;
 use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::steps::{mean_std, performance};
-use super::trainer::{build_nets, files, references, References};
+use super::trainer::{build_nets, files, open_run, References};
 use super::TrainError;
-use crate::config::Config;
-use crate::data::Dataset;
 use envs::VecEnv;
 
 /// What `cilo eval` reports.
@@ -48,12 +46,7 @@ pub fn evaluate(
     episodes: usize,
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
-    let cfg_path = dir.join(files::CONFIG);
-    let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
-    let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
-    let expert = Dataset::read(&dir.join(files::EXPERT))?;
-    let random = Dataset::read(&dir.join(files::RANDOM))?;
-    let refs = references(&expert, &random)?;
+    let (cfg, _, _, refs) = open_run(dir)?;
     let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
     let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
         TrainError::Corrupt(format!(

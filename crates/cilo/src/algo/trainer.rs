@@ -115,13 +115,7 @@ impl Trainer {
 
     /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
     pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
-        let cfg_path = dir.join(files::CONFIG);
-        let text =
-            std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
-        let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
-        let expert = Dataset::read(&dir.join(files::EXPERT))?;
-        let random = Dataset::read(&dir.join(files::RANDOM))?;
-        let refs = references(&expert, &random)?;
+        let (cfg, expert, random, refs) = open_run(dir)?;
         let last = state::resolve(&dir.join(files::CHECKPOINTS).join("last"));
         let done = match &last {
             Some(ckpt) => {
@@ -317,6 +311,18 @@ impl Trainer {
         )
         .map_err(TrainError::Plot)
     }
+}
+
+/// What a run directory holds besides its checkpoints: the resolved configuration, the expert
+/// and random data, and P's references.
+pub fn open_run(dir: &Path) -> Result<(Config, Dataset, Dataset, References), TrainError> {
+    let cfg_path = dir.join(files::CONFIG);
+    let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
+    let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
+    let expert = Dataset::read(&dir.join(files::EXPERT))?;
+    let random = Dataset::read(&dir.join(files::RANDOM))?;
+    let refs = references(&expert, &random)?;
+    Ok((cfg, expert, random, refs))
 }
 
 /// P's references of a run's data: the expert's mean return, the random pool's.

@@ -4,8 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use cilo::demo::{run_demo, DEMO_ENV, DEMO_ITERATIONS};
-use cilo::run::metrics_log::IterationMetrics;
-use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
 /// Arguments of `cilo demo`.
@@ -39,22 +37,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PathBuf::from("cilo-demo").join(format!("run-{secs}"))
     });
     let json = args.json;
-    let bar = if json {
-        ProgressBar::hidden()
-    } else {
+    if !json {
         eprintln!(
             "cilo demo: CILO on {DEMO_ENV}, {} iterations, run directory {}",
             args.iterations,
             dir.display()
         );
-        let bar = ProgressBar::new(args.iterations as u64);
-        bar.set_style(
-            ProgressStyle::with_template("[{bar:30}] {pos}/{len} iterations, ETA {eta}  {msg}")
-                .expect("a valid template")
-                .progress_chars("=> "),
-        );
-        bar
-    };
+    }
+    let report = super::progress::IterationReport::new(args.iterations, 0, "demo", json);
     let overrides = vec![
         format!("iterations={}", args.iterations),
         format!("seed={}", args.seed),
@@ -63,25 +53,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &dir,
         &overrides,
         threads,
-        |line| {
-            if !json {
-                bar.println(line);
-            }
-        },
-        |row: &IterationMetrics| {
-            if json {
-                println!("{}", json!(row));
-            } else {
-                bar.set_message(format!(
-                    "P {:.3} AER {:.1} |I_s| {} fooled {}",
-                    row.p_mean, row.aer_mean, row.is_size, row.fooled
-                ));
-                bar.inc(1);
-            }
-        },
+        |line| report.status(line),
+        |row| report.iteration(row),
     )
     .with_context(|| format!("running the demo in {}", dir.display()))?;
-    bar.finish_and_clear();
+    report.finish();
     let e = cilo::algo::evaluate(&dir, "best", 50, threads)?;
     if json {
         println!(

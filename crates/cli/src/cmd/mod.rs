@@ -5,6 +5,7 @@ pub mod collect;
 pub mod demo;
 pub mod envs;
 pub mod eval;
+pub mod progress;
 pub mod replay;
 pub mod reproduce;
 pub mod signature;

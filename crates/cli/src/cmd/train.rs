@@ -6,9 +6,6 @@ use anyhow::{bail, Context};
 use cilo::algo::Trainer;
 use cilo::config::Config;
 use cilo::data::Dataset;
-use cilo::run::metrics_log::IterationMetrics;
-use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
 
 /// Arguments of `cilo train`.
 #[derive(clap::Args)]
@@ -102,41 +99,18 @@ pub fn random_pool(cfg: &Config, path: Option<&Path>, quiet: bool) -> anyhow::Re
 
 /// Runs the trainer's remaining iterations with a progress bar (or JSON lines).
 pub fn train(trainer: &mut Trainer, json: bool) -> anyhow::Result<()> {
-    let total = trainer.cfg.iterations as u64;
-    let done = trainer.progress.iteration as u64;
+    let total = trainer.cfg.iterations;
+    let done = trainer.progress.iteration;
     if done >= total {
         bail!(
             "{}: the run has already completed its {total} iterations",
             trainer.dir.display()
         );
     }
-    let bar = if json {
-        ProgressBar::hidden()
-    } else {
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{prefix} [{bar:30}] {pos}/{len} iterations, ETA {eta}  {msg}",
-            )
-            .expect("a valid template")
-            .progress_chars("=> "),
-        );
-        bar.set_prefix(format!("{} {:?}", trainer.cfg.task, trainer.cfg.method).to_lowercase());
-        bar.set_position(done);
-        bar
-    };
-    let result = trainer.run(|row: &IterationMetrics| {
-        if json {
-            println!("{}", json!(row));
-        } else {
-            bar.set_message(format!(
-                "P {:.3} AER {:.1} |I_s| {} fooled {}",
-                row.p_mean, row.aer_mean, row.is_size, row.fooled
-            ));
-            bar.inc(1);
-        }
-    });
-    bar.finish();
+    let prefix = format!("{} {:?}", trainer.cfg.task, trainer.cfg.method).to_lowercase();
+    let report = super::progress::IterationReport::new(total, done, &prefix, json);
+    let result = trainer.run(|row| report.iteration(row));
+    report.finish();
     result?;
     if !json {
         let best = trainer.progress.best_p.map_or(0.0, |(p, _)| p);
