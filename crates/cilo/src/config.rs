@@ -137,6 +137,10 @@ pub struct NetConfig {
     pub loss: Loss,
     /// Hidden width.
     pub hidden: usize,
+    /// Rows per forward/backward slice of a mini-batch (gradients summed, one Adam step):
+    /// bounds the activation memory; 0 runs the whole batch at once.
+    #[serde(default)]
+    pub micro_batch: usize,
 }
 
 /// Settings of the policy's training pass.
@@ -151,6 +155,10 @@ pub struct PolicyConfig {
     pub loss: Loss,
     /// Hidden width.
     pub hidden: usize,
+    /// Rows per forward/backward slice of a mini-batch (gradients summed, one Adam step):
+    /// bounds the activation memory; 0 runs the whole batch at once.
+    #[serde(default)]
+    pub micro_batch: usize,
     /// How many times each labelled expert pair is repeated in one pass (the original: 10).
     pub repeat: usize,
     /// Fraction of the last iterations whose targets are greedy (M's labels, no noise).

@@ -91,20 +91,16 @@ pub fn reproduce(
     let mut rows = Vec::new();
     let mut curves: Curves = Vec::new();
     for (task, expert_path) in plan.tasks.iter().zip(&plan.experts) {
-        let expert = Dataset::read(expert_path)?;
         let base = Config::resolve(&plan.preset, task, None, &plan.overrides)?;
         let pool_path = out.join("pools").join(format!("{task}.npz"));
-        let pool = if pool_path.exists() {
-            Dataset::read(&pool_path)?
-        } else {
+        if !pool_path.exists() {
             progress(&format!(
                 "{task}: collecting the random pool ({} steps)",
                 base.random_pool.steps
             ));
             let pool = crate::data::collect_random(&base.env, base.random_pool.steps, 0)?;
             pool.write(&pool_path, Layout::Experts)?;
-            pool
-        };
+        }
         for method in &plan.methods {
             let mut evals = Vec::new();
             let mut reach = Vec::new();
@@ -131,6 +127,9 @@ pub fn reproduce(
                 let mut trainer = if dir.join(files::CONFIG).exists() {
                     Trainer::resume(&dir, plan.threads)?
                 } else {
+                    // Read per run: the trainer keeps its own copies, so these go at once.
+                    let expert = Dataset::read(expert_path)?;
+                    let pool = Dataset::read(&pool_path)?;
                     Trainer::create(cfg, &dir, &expert, &pool, plan.threads)?
                 };
                 trainer.run(|row| on_iteration(&label, row))?;

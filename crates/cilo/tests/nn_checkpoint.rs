@@ -118,6 +118,7 @@ fn file_backed_adam_state_is_identical() {
                 loss: Loss::CrossEntropy,
                 loss_scale: 1.0,
                 adam,
+                micro_batch: None,
             },
         )
         .unwrap()

@@ -94,6 +94,7 @@ fn run_case(name: &str) {
         loss,
         loss_scale: case["loss_scale"].as_f64().unwrap(),
         adam,
+        micro_batch: None,
     };
     let mut model = Model::from_network(net, train).unwrap();
     let x = f32s(&st, "x");

@@ -36,6 +36,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    return_freed_buffers_to_the_os();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
@@ -54,6 +55,19 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {}", error_chain(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Makes glibc serve every allocation of 128 KiB or more with its own mapping, so a buffer
+/// freed between CILO's phases leaves the process at once. By default glibc raises that
+/// threshold after the first large free and then keeps freed buffers in its heap: measured on
+/// `cilo bench iteration --env HalfCheetah-v5`, the peak resident memory is 319 MB without
+/// this and 297 MB with it.
+fn return_freed_buffers_to_the_os() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes the allocator's tuning; it is called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
     }
 }
 

@@ -41,16 +41,16 @@ impl Trainer {
 
         // 1. Train M on I_pre.train + I_s.train; sigma is its per-dimension error on the
         //    validation data (I_pre.val + I_s.val).
+
         let clock = Instant::now();
         let mut sigma = None;
         if let Some(m) = self.nets.m.as_mut() {
-            let mut train = self.pool.train.clone();
-            train.extend(&self.agent.train);
             let mut rng = rng_for(seed, it, RNG_M);
+            let train = [&self.pool.train, &self.agent.train];
             row.m_train_loss =
                 steps::train_inverse_model(m, &train, &self.norm, cfg.m.batch, &mut rng)?;
-            let mut val = self.pool.val.clone();
-            val.extend(&self.agent.val);
+            m.release_buffers();
+            let val = [&self.pool.val, &self.agent.val];
             let (per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;
             row.m_val_error = mae;
             row.sigma = per_dim.iter().sum::<f64>() / per_dim.len() as f64;
@@ -61,8 +61,17 @@ impl Trainer {
         // 2. Label the expert's transitions with M (BC reads the expert's own actions instead).
         let clock = Instant::now();
         let labels = match self.nets.m.as_mut() {
-            Some(m) => steps::label_expert(m, &self.expert, &self.norm)?,
-            None => self.expert.actions.clone(),
+            Some(m) => {
+                let labels = steps::label_expert(m, &self.expert, &self.norm)?;
+                m.release_buffers();
+                // How far the labels are from the expert's actions: reported, never used.
+                row.m_expert_error = steps::mean_abs_diff(&labels, &self.expert.actions);
+                labels
+            }
+            None => {
+                row.m_expert_error = f64::NAN;
+                self.expert.actions.clone()
+            }
         };
 
         // 3. Train pi on the labels, exploring with Normal(label, sigma) until the greedy tail.
@@ -79,6 +88,7 @@ impl Trainer {
             &cfg,
             &mut rng,
         )?;
+        self.nets.pi.release_buffers();
         row.secs_pi = clock.elapsed().as_secs_f64();
 
         // 4. Roll pi out deterministically for N episodes; their returns give AER and P.
@@ -108,12 +118,14 @@ impl Trainer {
         row.env_steps =
             self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
+        self.nets.pi.release_buffers();
 
         // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).
         let clock = Instant::now();
         let verdict = match self.nets.d.as_mut() {
             Some(d) => {
                 let mut rng = rng_for(seed, it, RNG_D);
+
                 let report = steps::train_discriminator(
                     d,
                     &episodes,
@@ -123,6 +135,7 @@ impl Trainer {
                 )?;
                 row.d_accuracy = report.accuracy;
                 row.fooled = report.expert_prob.iter().filter(|&&p| p > 0.5).count();
+                d.release_buffers();
                 Some(report.expert_prob)
             }
             None => None,

@@ -7,55 +7,98 @@ use rand_distr::StandardNormal;
 use super::rollout::Episode;
 use super::transitions::{pair_inputs, Normaliser, Transitions};
 use crate::config::{AdmissionRule, Config, PolicyTargets};
-use crate::nn::{Model, NnError};
+use crate::nn::{BatchSource, Model, NnError};
 
-/// Step 1: one pass of M over `train`; returns its mean loss.
+/// Rows per inference call when M sweeps a data set (bounds its buffers).
+const PREDICT_ROWS: usize = 1024;
+
+/// Step 1: one pass of M over the concatenation of `parts` (I_pre.train, then I_s.train);
+/// returns its mean loss. Mini-batches are assembled row by row, so the pass costs no copy of
+/// the (ever-growing) data.
 pub fn train_inverse_model(
     m: &mut Model<f32>,
-    train: &Transitions,
+    parts: &[&Transitions],
     norm: &Normaliser,
     batch: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<f64, NnError> {
-    let x = train.m_inputs(norm);
-    m.train_epoch(&x, &train.actions, batch, rng)
+    let source = PairRows { parts, norm };
+    m.train_epoch_from(&source, batch, rng)
 }
 
-/// M's error on `val`: the per-dimension mean squared error (the original uses it as the
-/// exploration's standard deviation) and the mean absolute error.
+/// M's training rows `([norm(s), norm(s')], a)` over several transition sets in order.
+struct PairRows<'a> {
+    parts: &'a [&'a Transitions],
+    norm: &'a Normaliser,
+}
+
+impl BatchSource<f32> for PairRows<'_> {
+    fn rows(&self) -> usize {
+        self.parts.iter().map(|p| p.len()).sum()
+    }
+
+    fn classes(&self) -> bool {
+        false
+    }
+
+    fn gather(&self, rows: &[usize], x: &mut Vec<f32>, y: &mut Vec<f32>, _: &mut Vec<usize>) {
+        for &r in rows {
+            let (mut part, mut i) = (0, r);
+            while i >= self.parts[part].len() {
+                i -= self.parts[part].len();
+                part += 1;
+            }
+            let t = self.parts[part];
+            let (d, a) = (t.obs_dim, t.act_dim);
+            x.extend(self.norm.apply_row(&t.states[i * d..(i + 1) * d]));
+            x.extend(self.norm.apply_row(&t.next_states[i * d..(i + 1) * d]));
+            y.extend_from_slice(&t.actions[i * a..(i + 1) * a]);
+        }
+    }
+}
+
+/// M's error on the concatenation of `parts` (I_pre.val, then I_s.val): the per-dimension mean
+/// squared error (the original uses it as the exploration's standard deviation) and the mean
+/// absolute error.
 pub fn inverse_model_error(
     m: &mut Model<f32>,
-    val: &Transitions,
+    parts: &[&Transitions],
     norm: &Normaliser,
 ) -> Result<(Vec<f64>, f64), NnError> {
-    let a = val.act_dim;
+    let a = parts.first().map_or(0, |p| p.act_dim);
     let mut sq = vec![0.0f64; a];
     let mut abs = 0.0f64;
-    let rows = val.len();
-    // In chunks so the activations stay small.
-    for start in (0..rows).step_by(4096) {
-        let end = (start + 4096).min(rows);
+    let mut rows = 0usize;
+    for val in parts {
         let d = val.obs_dim;
-        let x = pair_inputs(
-            &val.states[start * d..end * d],
-            &val.next_states[start * d..end * d],
-            d,
-            norm,
-        );
-        let pred = m.predict(&x)?;
-        for (p, t) in pred
-            .chunks_exact(a)
-            .zip(val.actions[start * a..end * a].chunks_exact(a))
-        {
-            for j in 0..a {
-                let e = f64::from(p[j] - t[j]);
-                sq[j] += e * e;
-                abs += e.abs();
+        rows += val.len();
+        // In chunks so the activations stay small.
+        for start in (0..val.len()).step_by(PREDICT_ROWS) {
+            let end = (start + PREDICT_ROWS).min(val.len());
+            let x = pair_inputs(
+                &val.states[start * d..end * d],
+                &val.next_states[start * d..end * d],
+                d,
+                norm,
+            );
+            let pred = m.predict(&x)?;
+            for (p, t) in pred
+                .chunks_exact(a)
+                .zip(val.actions[start * a..end * a].chunks_exact(a))
+            {
+                for j in 0..a {
+                    let e = f64::from(p[j] - t[j]);
+                    sq[j] += e * e;
+                    abs += e.abs();
+                }
             }
         }
     }
     let n = rows.max(1) as f64;
-    Ok((sq.iter().map(|s| s / n).collect(), abs / (n * a as f64)))
+    Ok((
+        sq.iter().map(|s| s / n).collect(),
+        abs / (n * a.max(1) as f64),
+    ))
 }
 
 /// Step 2: M's action labels for the expert's pairs `(s_t, s_{t+1})`, `(n, |a|)`.
@@ -66,8 +109,8 @@ pub fn label_expert(
 ) -> Result<Vec<f32>, NnError> {
     let mut labels = Vec::with_capacity(expert.actions.len());
     let d = expert.obs_dim;
-    for start in (0..expert.len()).step_by(4096) {
-        let end = (start + 4096).min(expert.len());
+    for start in (0..expert.len()).step_by(PREDICT_ROWS) {
+        let end = (start + PREDICT_ROWS).min(expert.len());
         let x = pair_inputs(
             &expert.states[start * d..end * d],
             &expert.next_states[start * d..end * d],
@@ -95,10 +138,8 @@ pub fn train_policy(
 ) -> Result<f64, NnError> {
     let a = bounds.0.len();
     let x_once = norm.apply(expert_states);
-    let mut x = Vec::with_capacity(x_once.len() * cfg.pi.repeat);
     let mut y = Vec::with_capacity(labels.len() * cfg.pi.repeat);
     for _ in 0..cfg.pi.repeat {
-        x.extend_from_slice(&x_once);
         for row in labels.chunks_exact(a) {
             for j in 0..a {
                 let (lo, hi) = (bounds.0[j], bounds.1[j]);
@@ -113,7 +154,41 @@ pub fn train_policy(
             }
         }
     }
-    pi.train_epoch(&x, &y, cfg.pi.batch, rng)
+    let source = RepeatedRows {
+        x: &x_once,
+        width: x_once.len() / (labels.len() / a).max(1),
+        y: &y,
+        a,
+    };
+    pi.train_epoch_from(&source, cfg.pi.batch, rng)
+}
+
+/// pi's training rows: the expert's states repeated (row `r` is state `r mod n`) with one
+/// target per repetition.
+struct RepeatedRows<'a> {
+    x: &'a [f32],
+    width: usize,
+    y: &'a [f32],
+    a: usize,
+}
+
+impl BatchSource<f32> for RepeatedRows<'_> {
+    fn rows(&self) -> usize {
+        self.y.len() / self.a
+    }
+
+    fn classes(&self) -> bool {
+        false
+    }
+
+    fn gather(&self, rows: &[usize], x: &mut Vec<f32>, y: &mut Vec<f32>, _: &mut Vec<usize>) {
+        let n = self.x.len() / self.width;
+        for &r in rows {
+            let i = r % n;
+            x.extend_from_slice(&self.x[i * self.width..(i + 1) * self.width]);
+            y.extend_from_slice(&self.y[r * self.a..(r + 1) * self.a]);
+        }
+    }
 }
 
 /// What step 5 reports.
@@ -137,26 +212,29 @@ pub fn train_discriminator(
     rng: &mut ChaCha8Rng,
 ) -> Result<DiscriminatorReport, NnError> {
     let n = agent.len();
-    let width = expert_signatures.first().map_or(0, Vec::len);
-    let mut x = Vec::with_capacity(2 * n * width);
-    for e in agent {
-        x.extend_from_slice(&e.signature);
-    }
-    for _ in 0..n {
-        let k = rng.random_range(0..expert_signatures.len());
-        x.extend_from_slice(&expert_signatures[k]);
-    }
-    // Class 0: agent, class 1: expert.
-    let classes: Vec<usize> = (0..2 * n).map(|i| usize::from(i >= n)).collect();
-    let loss = d.train_epoch(&x, &classes[..], batch, rng)?;
+    // Rows 0..n: the agent's episodes (class 0); rows n..2n: expert signatures drawn with
+    // replacement (class 1).
+    let picks: Vec<usize> = (0..n)
+        .map(|_| rng.random_range(0..expert_signatures.len()))
+        .collect();
+    let rows = SignatureRows {
+        agent,
+        expert: expert_signatures,
+        picks: &picks,
+    };
+    let loss = d.train_epoch_from(&rows, batch, rng)?;
     let mut correct = 0usize;
     let mut expert_prob = Vec::with_capacity(n);
-    for (start, chunk) in (0..2 * n).step_by(8).map(|s| (s, (s + 8).min(2 * n))) {
-        let logits = d.predict(&x[start * width..chunk * width])?.to_vec();
-        for (r, l) in logits.chunks_exact(2).enumerate() {
-            let row = start + r;
+    let (mut x, mut unused, mut classes) = (Vec::new(), Vec::new(), Vec::new());
+    let all: Vec<usize> = (0..2 * n).collect();
+    for chunk in all.chunks(8) {
+        x.clear();
+        classes.clear();
+        rows.gather(chunk, &mut x, &mut unused, &mut classes);
+        let logits = d.predict(&x)?;
+        for ((l, &row), &class) in logits.chunks_exact(2).zip(chunk).zip(&classes) {
             let p_expert = 1.0 / (1.0 + f64::from(l[0] - l[1]).exp());
-            if (p_expert > 0.5) == (classes[row] == 1) {
+            if (p_expert > 0.5) == (class == 1) {
                 correct += 1;
             }
             if row < n {
@@ -169,6 +247,36 @@ pub fn train_discriminator(
         accuracy: correct as f64 / (2 * n).max(1) as f64,
         expert_prob,
     })
+}
+
+/// D's rows: the agent's signatures, then the picked expert signatures.
+struct SignatureRows<'a> {
+    agent: &'a [Episode],
+    expert: &'a [Vec<f32>],
+    picks: &'a [usize],
+}
+
+impl BatchSource<f32> for SignatureRows<'_> {
+    fn rows(&self) -> usize {
+        self.agent.len() + self.picks.len()
+    }
+
+    fn classes(&self) -> bool {
+        true
+    }
+
+    fn gather(&self, rows: &[usize], x: &mut Vec<f32>, _: &mut Vec<f32>, c: &mut Vec<usize>) {
+        let n = self.agent.len();
+        for &r in rows {
+            if r < n {
+                x.extend_from_slice(&self.agent[r].signature);
+                c.push(0);
+            } else {
+                x.extend_from_slice(&self.expert[self.picks[r - n]]);
+                c.push(1);
+            }
+        }
+    }
 }
 
 /// Step 6: which agent episodes enter `I_s`, by the configured rule (`None`: every one).
@@ -205,6 +313,12 @@ pub fn grow(
     let cut = ((episode.len as f64) * train_fraction).round() as usize;
     train.push_path(&episode.states, &episode.actions, 0..cut);
     val.push_path(&episode.states, &episode.actions, cut..episode.len);
+}
+
+/// Mean absolute difference of two equally long vectors.
+pub fn mean_abs_diff(a: &[f32], b: &[f32]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum();
+    sum / a.len().max(1) as f64
 }
 
 /// Performance P of a return against the references.

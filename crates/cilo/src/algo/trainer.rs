@@ -268,6 +268,7 @@ impl Trainer {
                     ("AER", row.aer_mean),
                     ("M/train_loss", row.m_train_loss),
                     ("M/val_error", row.m_val_error),
+                    ("M/expert_label_error", row.m_expert_error),
                     ("pi/loss", row.pi_loss),
                     ("D/accuracy", row.d_accuracy),
                     ("D/fooled", row.fooled as f64),
@@ -405,15 +406,15 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         let net = NetConfig::inverse_dynamics(d, a)
             .with_hidden(cfg.m.hidden)
             .with_seed(cfg.seed.wrapping_mul(3) + 1);
-        Some(Model::new(
-            net,
-            TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr),
-        )?)
+        let mut train = TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr);
+        train.micro_batch = (cfg.m.micro_batch > 0).then_some(cfg.m.micro_batch);
+        Some(Model::new(net, train)?)
     } else {
         None
     };
     let mut pi_train = TrainConfig::new(loss_of(cfg.pi.loss), cfg.pi.lr);
     pi_train.loss_scale = cfg.pi.loss_scale;
+    pi_train.micro_batch = (cfg.pi.micro_batch > 0).then_some(cfg.pi.micro_batch);
     if cfg.pi.grad_clamp > 0.0 {
         pi_train.adam = AdamConfig::new(cfg.pi.lr).with_grad_clamp(cfg.pi.grad_clamp);
     }

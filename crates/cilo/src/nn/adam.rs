@@ -107,6 +107,9 @@ struct Scalars<T> {
 
 /// Rows of a factored gradient processed together.
 const BLOCK_ROWS: usize = 16;
+/// Rows per block when the moments live in a file: each worker holds three blocks (moments
+/// and gradient), 3 x 1.4 MB for D's first layer on HalfCheetah at depth 4.
+const FILE_BLOCK_ROWS: usize = 4;
 /// Elements per parallel chunk of a dense update.
 const CHUNK: usize = 1 << 15;
 
@@ -317,16 +320,16 @@ impl<T: Float> Adam<T> {
                     let len = *len;
                     let file = &*file;
                     let sz = std::mem::size_of::<T>();
-                    let bl = BLOCK_ROWS * cols;
+                    let bl = FILE_BLOCK_ROWS * cols;
                     let grad = &p.grad;
-                    // Blocks in parallel, each with its own buffers (threads x 3 x 5.7 MB for D).
+                    // Blocks in parallel, each worker with its own three buffers.
                     p.value
                         .par_chunks_mut(bl)
                         .enumerate()
                         .try_for_each_init(
                             || (vec![T::ZERO; bl], vec![T::ZERO; bl], vec![T::ZERO; bl]),
                             |(mbuf, vbuf, gbuf), (bi, pw)| -> std::io::Result<()> {
-                                let r0 = bi * BLOCK_ROWS;
+                                let r0 = bi * FILE_BLOCK_ROWS;
                                 let ne = pw.len();
                                 let nr = ne / cols;
                                 let e0 = r0 * cols;

@@ -43,5 +43,5 @@ pub use error::{NnError, Result};
 pub use float::Float;
 pub use layers::{Grad, Param};
 pub use losses::{Loss, Targets};
-pub use model::{shuffled_batches, Model, TrainConfig};
+pub use model::{shuffled_batches, BatchSource, Model, TrainConfig};
 pub use network::Network;

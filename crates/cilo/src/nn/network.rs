@@ -231,6 +231,22 @@ impl<T: Float> Network<T> {
         self.params.iter().map(|p| p.len()).sum()
     }
 
+    /// Frees the activation, gradient and inference buffers (they are rebuilt on the next
+    /// pass); parameters stay. A backward pass now needs a fresh forward pass first.
+    pub fn release_buffers(&mut self) {
+        for v in self.acts.iter_mut().chain(self.aux.iter_mut()) {
+            *v = Vec::new();
+        }
+        self.grad_a = Vec::new();
+        self.grad_b = Vec::new();
+        for p in &mut self.params {
+            p.grad = super::layers::Grad::Dense(Vec::new());
+        }
+        self.batch = 0;
+        self.trained_forward = false;
+        self.folded = None;
+    }
+
     /// Reseeds the dropout mask generator.
     pub fn reseed_dropout(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);

@@ -15,6 +15,9 @@ pub struct IterationMetrics {
     pub m_train_loss: f64,
     /// M's mean absolute validation error.
     pub m_val_error: f64,
+    /// M's mean absolute error on the expert's own actions: how good its labels are. A
+    /// diagnostic only (CILO never trains on expert actions); NaN for BC, which has no M.
+    pub m_expert_error: f64,
     /// Mean over action dimensions of sigma (the exploration scale).
     pub sigma: f64,
     /// pi's mean training loss over its pass.
@@ -53,6 +56,7 @@ const COLUMNS: &[&str] = &[
     "iteration",
     "m_train_loss",
     "m_val_error",
+    "m_expert_error",
     "sigma",
     "pi_loss",
     "aer_mean",
@@ -74,10 +78,11 @@ const COLUMNS: &[&str] = &[
 impl IterationMetrics {
     fn to_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4}",
             self.iteration,
             self.m_train_loss,
             self.m_val_error,
+            self.m_expert_error,
             self.sigma,
             self.pi_loss,
             self.aer_mean,
@@ -108,22 +113,23 @@ impl IterationMetrics {
             iteration: n(0)?,
             m_train_loss: x(1)?,
             m_val_error: x(2)?,
-            sigma: x(3)?,
-            pi_loss: x(4)?,
-            aer_mean: x(5)?,
-            aer_std: x(6)?,
-            p_mean: x(7)?,
-            p_std: x(8)?,
-            d_accuracy: x(9)?,
-            fooled: n(10)?,
-            admitted: n(11)?,
-            is_size: n(12)?,
-            env_steps: f[13].parse().ok()?,
-            secs_m: x(14)?,
-            secs_pi: x(15)?,
-            secs_rollout: x(16)?,
-            secs_d: x(17)?,
-            secs_total: x(18)?,
+            m_expert_error: x(3)?,
+            sigma: x(4)?,
+            pi_loss: x(5)?,
+            aer_mean: x(6)?,
+            aer_std: x(7)?,
+            p_mean: x(8)?,
+            p_std: x(9)?,
+            d_accuracy: x(10)?,
+            fooled: n(11)?,
+            admitted: n(12)?,
+            is_size: n(13)?,
+            env_steps: f[14].parse().ok()?,
+            secs_m: x(15)?,
+            secs_pi: x(16)?,
+            secs_rollout: x(17)?,
+            secs_d: x(18)?,
+            secs_total: x(19)?,
         })
     }
 }

@@ -36,9 +36,10 @@ impl EventWriter {
     }
 
     /// Writes one event at `step` holding every `(tag, value)` pair, and flushes it to the file.
+    /// (Values that are not finite, e.g. a figure a method does not have, are left out.)
     pub fn scalars(&mut self, step: i64, values: &[(&str, f64)]) -> io::Result<()> {
         let mut summary = Vec::new();
-        for (tag, value) in values {
+        for (tag, value) in values.iter().filter(|(_, v)| v.is_finite()) {
             let mut v = Vec::new();
             put_bytes(&mut v, 1, tag.as_bytes());
             put_key(&mut v, 2, 5);

@@ -50,12 +50,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&tmp);
     let mut trainer = Trainer::create(cfg, &tmp, &expert, &random, threads)
         .context("setting up the benchmark run")?;
+    // The trainer holds its own (f32) copies; the run's memory should not include these.
+    let mut steps_before = random.len() as u64;
+    drop((expert, random));
     let mut rows = Vec::new();
     let result = trainer.run(|row| rows.push(row.clone()));
     let _ = std::fs::remove_dir_all(&tmp);
     result?;
     let peak_mb = cilo::reproduce::peak_rss_mb();
-    let mut steps_before = random.len() as u64;
     for r in &rows {
         let rollout_steps = r.env_steps - steps_before;
         steps_before = r.env_steps;

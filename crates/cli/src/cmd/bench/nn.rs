@@ -148,6 +148,7 @@ fn bench(args: &Args) -> anyhow::Result<()> {
             loss: Loss::CrossEntropy,
             loss_scale: 1.0,
             adam,
+            micro_batch: None,
         };
         let mut d: Model<f32> = Model::new(NetConfig::discriminator(D_INPUT).with_seed(3), train)?;
         let x = data(4 * D_INPUT, 4);
