@@ -137,6 +137,18 @@ impl VecEnv {
     /// Steps every copy with its row of `actions` (`(N, |a|)` row-major). All actions are
     /// checked before any copy steps, so an error leaves every copy unchanged.
     pub fn step(&mut self, actions: &[f64]) -> Result<&VecStep, EnvError> {
+        self.step_masked(actions, None)
+    }
+
+    /// [`VecEnv::step`] for the copies with `active[i]` only (all when `None`). An inactive
+    /// copy does not move: its observation row stays, its reward is 0 and its flags false, and
+    /// its row of `actions` is ignored (not even checked). A rollout that has what it needs from
+    /// a copy stops paying for its steps this way.
+    pub fn step_masked(
+        &mut self,
+        actions: &[f64],
+        active: Option<&[bool]>,
+    ) -> Result<&VecStep, EnvError> {
         let (n, a, d) = (self.envs.len(), self.action_dim, self.obs_dim);
         let id = || self.envs[0].id().to_string();
         if actions.len() != n * a {
@@ -149,7 +161,16 @@ impl VecEnv {
                 ),
             });
         }
-        if let Some(i) = actions.iter().position(|x| !x.is_finite()) {
+        if let Some(m) = active {
+            if m.len() != n {
+                return Err(EnvError::Shape {
+                    env: id(),
+                    problem: format!("the mask has {} entries for {n} copies", m.len()),
+                });
+            }
+        }
+        let is_active = |copy: usize| active.is_none_or(|m| m[copy]);
+        if let Some(i) = (0..actions.len()).find(|&i| is_active(i / a) && !actions[i].is_finite()) {
             return Err(EnvError::ActionNotFinite {
                 env: format!("{} (copy {})", id(), i / a),
                 index: i % a,
@@ -162,6 +183,7 @@ impl VecEnv {
             None => step_chunk(
                 &mut self.envs,
                 actions,
+                active,
                 &mut out.obs,
                 &mut out.final_obs,
                 &mut out.rewards,
@@ -177,8 +199,10 @@ impl VecEnv {
                     .zip(out.rewards.par_chunks_mut(c))
                     .zip(out.terminated.par_chunks_mut(c))
                     .zip(out.truncated.par_chunks_mut(c))
-                    .try_for_each(|((((((e, ac), o), f), r), te), tr)| {
-                        step_chunk(e, ac, o, f, r, te, tr)
+                    .enumerate()
+                    .try_for_each(|(k, ((((((e, ac), o), f), r), te), tr))| {
+                        let m = active.map(|m| &m[k * c..(k * c + e.len())]);
+                        step_chunk(e, ac, m, o, f, r, te, tr)
                     })
             })?,
         }
@@ -186,10 +210,13 @@ impl VecEnv {
     }
 }
 
-/// Steps a contiguous run of copies, resetting those whose episode ended.
+/// Steps a contiguous run of copies (those `active`, or all), resetting those whose episode
+/// ended.
+#[allow(clippy::too_many_arguments)]
 fn step_chunk(
     envs: &mut [Box<dyn Env>],
     actions: &[f64],
+    active: Option<&[bool]>,
     obs: &mut [f64],
     final_obs: &mut [f64],
     rewards: &mut [f64],
@@ -201,6 +228,12 @@ fn step_chunk(
     };
     let (a, d) = (first.action_dim(), first.obs_dim());
     for (i, env) in envs.iter_mut().enumerate() {
+        if active.is_some_and(|m| !m[i]) {
+            rewards[i] = 0.0;
+            terminated[i] = false;
+            truncated[i] = false;
+            continue;
+        }
         let row = &mut obs[i * d..(i + 1) * d];
         let o = env.step_into(&actions[i * a..(i + 1) * a], row)?;
         rewards[i] = o.reward;

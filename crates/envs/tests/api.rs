@@ -135,3 +135,38 @@ fn replay_checks_shapes_and_starts_with_the_initial_observation() {
     assert!(replay(env.as_mut(), &[0.0], &[0.0, 0.0], &[0.0]).is_err());
     assert!(replay(env.as_mut(), &[0.0, f64::NAN], &[0.0, 0.0], &[0.0]).is_err());
 }
+
+#[test]
+fn a_masked_step_moves_only_the_active_copies() {
+    let n = 6;
+    let mut masked = VecEnv::new("Hopper-v5", n, 2).unwrap();
+    let mut full = VecEnv::new("Hopper-v5", n, 2).unwrap();
+    masked.reset(Some(4));
+    full.reset(Some(4));
+    let d = masked.obs_dim();
+    let mut a = vec![0.3; n * 3];
+    // Copy 1 is inactive: its action row is not even checked.
+    a[3] = f64::NAN;
+    let mask = [true, false, true, true, false, true];
+    let before = masked.obs().to_vec();
+    for _ in 0..50 {
+        let s = masked.step_masked(&a, Some(&mask)).unwrap().clone();
+        let mut a_full = a.clone();
+        a_full[3] = 0.3;
+        let f = full.step(&a_full).unwrap().clone();
+        for i in 0..n {
+            let row = i * d..(i + 1) * d;
+            if mask[i] {
+                assert_eq!(s.obs[row.clone()], f.obs[row]);
+                assert_eq!(s.rewards[i], f.rewards[i]);
+            } else {
+                assert_eq!(s.obs[row.clone()], before[row]);
+                assert_eq!((s.rewards[i], s.terminated[i]), (0.0, false));
+            }
+        }
+    }
+    assert!(masked.step_masked(&a, Some(&mask[1..])).is_err());
+    let mut bad = a.clone();
+    bad[0] = f64::NAN;
+    assert!(masked.step_masked(&bad, Some(&mask)).is_err());
+}

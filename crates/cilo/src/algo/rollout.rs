@@ -73,7 +73,10 @@ where
                     actions[i * a + j] = out[k * a + j].clamp(low[j], high[j]);
                 }
             }
-            let step = venv.step(&actions)?;
+            // Copies that have run their share of episodes stand still.
+            let mask: Vec<bool> = current.iter().map(Option::is_some).collect();
+            let all = mask.iter().all(|&m| m);
+            let step = venv.step_masked(&actions, (!all).then_some(&mask[..]))?;
             obs.copy_from_slice(&step.obs);
             for &i in &active {
                 acts[i].extend_from_slice(&actions[i * a..(i + 1) * a]);
