@@ -154,9 +154,9 @@ fn a_masked_step_moves_only_the_active_copies() {
         let mut a_full = a.clone();
         a_full[3] = 0.3;
         let f = full.step(&a_full).unwrap().clone();
-        for i in 0..n {
+        for (i, &on) in mask.iter().enumerate() {
             let row = i * d..(i + 1) * d;
-            if mask[i] {
+            if on {
                 assert_eq!(s.obs[row.clone()], f.obs[row]);
                 assert_eq!(s.rewards[i], f.rewards[i]);
             } else {
