@@ -59,6 +59,8 @@ pub struct ResultRow {
     pub p_mean: f64,
     /// Standard deviation of that over seeds.
     pub p_std: f64,
+    /// Mean over seeds of P in the last iteration's rollouts (the trend, not the best).
+    pub p_last: f64,
     /// Mean AER over seeds.
     pub aer_mean: f64,
     /// Standard deviation of AER over seeds.
@@ -162,6 +164,8 @@ pub fn reproduce(
                 seeds: evals.len(),
                 p_mean,
                 p_std,
+                p_last: per_seed_curves.iter().filter_map(|c| c.last()).sum::<f64>()
+                    / per_seed_curves.len().max(1) as f64,
                 aer_mean,
                 aer_std,
                 expert_return: refs.expert,
@@ -192,19 +196,20 @@ pub fn reproduce(
 fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
     );
     let mut md = String::from(
-        "| task | method | P (mean +- std over seeds) | AER | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{:.0}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{:.0}\n",
             r.task,
             r.method,
             r.seeds,
             r.p_mean,
             r.p_std,
+            r.p_last,
             r.aer_mean,
             r.aer_std,
             r.expert_return,
@@ -218,13 +223,15 @@ fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), 
             r.peak_mb
         ));
         md.push_str(&format!(
-            "| {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {:.0} MB |\n",
+            "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {:.0} MB |\n",
             r.task,
             r.method,
+            r.seeds,
             r.p_mean,
             r.p_std,
             r.aer_mean,
             r.aer_std,
+            r.p_last,
             r.expert_return,
             r.random_return,
             r.iterations,
