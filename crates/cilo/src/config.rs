@@ -123,6 +123,19 @@ pub struct RandomPoolConfig {
     pub steps: usize,
     /// The first `train` transitions train M; the rest validate it.
     pub train: usize,
+    /// An option beyond the paper: this many more random-action transitions, in bursts that
+    /// start from the expert's own states (the simulator is set to them), split between M's
+    /// training and validation data in the same proportion. 0 (the default) turns it off.
+    /// The random reference return of P still comes from the plain pool.
+    #[serde(default)]
+    pub from_expert_states: usize,
+    /// Random steps per burst of `from_expert_states` (fewer when the episode terminates).
+    #[serde(default = "default_expert_horizon")]
+    pub from_expert_horizon: usize,
+}
+
+fn default_expert_horizon() -> usize {
+    10
 }
 
 /// Settings of a regression network (M or pi).

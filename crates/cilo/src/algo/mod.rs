@@ -3,6 +3,7 @@
 
 pub mod cilo;
 pub mod eval;
+pub mod expert_starts;
 pub mod rollout;
 pub mod state;
 pub mod steps;
@@ -10,7 +11,7 @@ pub mod trainer;
 pub mod transitions;
 
 pub use eval::{evaluate, Evaluation};
-pub use trainer::{References, Trainer};
+pub use trainer::{rng_for, References, Trainer};
 
 use std::path::Path;
 

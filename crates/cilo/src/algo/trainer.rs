@@ -76,6 +76,9 @@ pub mod files {
     pub const CHECKPOINTS: &str = "checkpoints";
 }
 
+/// Purpose of the stream that explores from the expert's states.
+const RNG_EXPERT_STARTS: u64 = 200;
+
 /// A seeded generator for one purpose within one iteration: the same on a resumed run.
 pub fn rng_for(seed: u64, iteration: usize, purpose: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -160,10 +163,36 @@ impl Trainer {
         );
         let expert_t = dataset_transitions(expert, 0..expert.len());
         let train_rows = cfg.random_pool.train.min(random.len());
-        let pool = AgentData {
+        let mut pool = AgentData {
             train: dataset_transitions(random, 0..train_rows),
             val: dataset_transitions(random, train_rows..random.len()),
         };
+        let extra = cfg.random_pool.from_expert_states;
+        if extra > 0 {
+            let mut rng = rng_for(cfg.seed, 0, RNG_EXPERT_STARTS);
+            let t = super::expert_starts::explore_from_expert_states(
+                &cfg.env,
+                expert,
+                extra,
+                cfg.random_pool.from_expert_horizon,
+                &mut rng,
+            )?;
+            let share = train_rows as f64 / random.len().max(1) as f64;
+            let cut = (t.len() as f64 * share).round() as usize;
+            let (d, a) = (t.obs_dim, t.act_dim);
+            for i in 0..t.len() {
+                let part = if i < cut {
+                    &mut pool.train
+                } else {
+                    &mut pool.val
+                };
+                part.states.extend_from_slice(&t.states[i * d..(i + 1) * d]);
+                part.actions
+                    .extend_from_slice(&t.actions[i * a..(i + 1) * a]);
+                part.next_states
+                    .extend_from_slice(&t.next_states[i * d..(i + 1) * d]);
+            }
+        }
         let expert_signatures = expert_signatures(expert, cfg.d.depth, cfg.d.expert_window)?;
         let mut nets = build_nets(&cfg, d, a, expert_signatures.first().map_or(0, Vec::len))?;
         let fitted = || {

@@ -1,0 +1,46 @@
+//! `random_pool.from_expert_states`: random bursts that start from the expert's own states.
+
+use cilo::algo::expert_starts::explore_from_expert_states;
+use cilo::algo::rng_for;
+use cilo::demo::{demo_expert, DEMO_ENV};
+
+#[test]
+fn bursts_start_at_expert_states_and_follow_the_dynamics() {
+    let expert = demo_expert(0).unwrap();
+    let mut rng = rng_for(1, 0, 7);
+    let t = explore_from_expert_states(DEMO_ENV, &expert, 500, 5, &mut rng).unwrap();
+    assert_eq!(t.len(), 500);
+    let d = t.obs_dim;
+    let expert_rows: Vec<Vec<f32>> = (0..expert.len())
+        .map(|i| expert.state(i).iter().map(|&x| x as f32).collect())
+        .collect();
+    // Every transition either starts a burst at an expert state or continues the previous one.
+    let mut starts = 0;
+    for i in 0..t.len() {
+        let s = &t.states[i * d..(i + 1) * d];
+        let continues = i > 0 && s == &t.next_states[(i - 1) * d..i * d];
+        if !continues {
+            assert!(
+                expert_rows.iter().any(|e| e.as_slice() == s),
+                "transition {i} starts nowhere near the expert"
+            );
+            starts += 1;
+        }
+    }
+    assert!(starts >= 100, "bursts of at most 5 steps: {starts} starts");
+    let lo = -3.0f32;
+    assert!(t.actions.iter().all(|a| (lo..=3.0).contains(a)));
+    // The same seed gives the same data.
+    let again =
+        explore_from_expert_states(DEMO_ENV, &expert, 500, 5, &mut rng_for(1, 0, 7)).unwrap();
+    assert_eq!(t, again);
+}
+
+#[test]
+fn an_observation_that_is_not_the_state_is_refused() {
+    let expert = demo_expert(0).unwrap();
+    let e = explore_from_expert_states("Ant-v5", &expert, 10, 5, &mut rng_for(0, 0, 0))
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("from_expert_states"), "{e}");
+}
