@@ -77,7 +77,8 @@ pub struct ResultRow {
     pub env_steps_to_p09: Option<f64>,
     /// Mean wall seconds per run (sum of its iterations).
     pub wall_secs: f64,
-    /// Peak resident memory of the process while it ran these runs, MB.
+    /// Peak resident memory of the process while it trained these runs, MB; NaN when some
+    /// seed was trained (in part) by an earlier invocation, whose peak is not known here.
     pub peak_mb: f64,
 }
 
@@ -110,6 +111,8 @@ pub fn reproduce(
             let mut per_seed_curves = Vec::new();
             reset_peak_rss();
             let mut iterations = 0;
+            // The peak is only this process's when every seed trained here from the start.
+            let mut trained_here = true;
             for seed in 0..plan.seeds {
                 let dir = out
                     .join("runs")
@@ -134,7 +137,9 @@ pub fn reproduce(
                     let pool = Dataset::read(&pool_path)?;
                     Trainer::create(cfg, &dir, &expert, &pool, plan.threads)?
                 };
+                let before = trainer.progress.iteration;
                 trainer.run(|row| on_iteration(&label, row))?;
+                trained_here &= trainer.progress.iteration > before && before == 0;
                 drop(trainer);
                 let log = MetricsLog::resume(&dir.join(files::METRICS), usize::MAX)
                     .map_err(|e| TrainError::file(&dir, e))?;
@@ -176,7 +181,11 @@ pub fn reproduce(
                 env_steps_to_p09: all_reached
                     .then(|| reached.iter().map(|r| r.1).sum::<f64>() / reached.len() as f64),
                 wall_secs: wall.iter().sum::<f64>() / wall.len().max(1) as f64,
-                peak_mb: peak_rss_mb(),
+                peak_mb: if trained_here {
+                    peak_rss_mb()
+                } else {
+                    f64::NAN
+                },
             });
             let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
             let mean_curve = (0..len)
@@ -194,6 +203,13 @@ pub fn reproduce(
 }
 
 fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), TrainError> {
+    let mb = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.0} MB")
+        } else {
+            "- (trained earlier)".to_string()
+        }
+    };
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
         "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
@@ -223,7 +239,7 @@ fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), 
             r.peak_mb
         ));
         md.push_str(&format!(
-            "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {:.0} MB |\n",
+            "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
             r.task,
             r.method,
             r.seeds,
@@ -238,7 +254,7 @@ fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), 
             opt(r.iterations_to_p09),
             opt(r.env_steps_to_p09),
             r.wall_secs,
-            r.peak_mb
+            mb(r.peak_mb)
         ));
     }
     let w = |name: &str, text: &str| {
