@@ -70,27 +70,13 @@ pub fn inverse_model_error(
     let mut abs = 0.0f64;
     let mut rows = 0usize;
     for val in parts {
-        let d = val.obs_dim;
         rows += val.len();
-        // In chunks so the activations stay small.
-        for start in (0..val.len()).step_by(PREDICT_ROWS) {
-            let end = (start + PREDICT_ROWS).min(val.len());
-            let x = pair_inputs(
-                &val.states[start * d..end * d],
-                &val.next_states[start * d..end * d],
-                d,
-                norm,
-            );
-            let pred = m.predict(&x)?;
-            for (p, t) in pred
-                .chunks_exact(a)
-                .zip(val.actions[start * a..end * a].chunks_exact(a))
-            {
-                for j in 0..a {
-                    let e = f64::from(p[j] - t[j]);
-                    sq[j] += e * e;
-                    abs += e.abs();
-                }
+        let pred = label_expert(m, val, norm)?;
+        for (p, t) in pred.chunks_exact(a).zip(val.actions.chunks_exact(a)) {
+            for j in 0..a {
+                let e = f64::from(p[j] - t[j]);
+                sq[j] += e * e;
+                abs += e.abs();
             }
         }
     }
@@ -101,19 +87,20 @@ pub fn inverse_model_error(
     ))
 }
 
-/// Step 2: M's action labels for the expert's pairs `(s_t, s_{t+1})`, `(n, |a|)`.
+/// Step 2: M's action labels for the pairs `(s_t, s_{t+1})` of `pairs` (the expert's, or any
+/// transition set), `(n, |a|)`. In chunks, so the activations stay small.
 pub fn label_expert(
     m: &mut Model<f32>,
-    expert: &Transitions,
+    pairs: &Transitions,
     norm: &Normaliser,
 ) -> Result<Vec<f32>, NnError> {
-    let mut labels = Vec::with_capacity(expert.actions.len());
-    let d = expert.obs_dim;
-    for start in (0..expert.len()).step_by(PREDICT_ROWS) {
-        let end = (start + PREDICT_ROWS).min(expert.len());
+    let mut labels = Vec::with_capacity(pairs.actions.len());
+    let d = pairs.obs_dim;
+    for start in (0..pairs.len()).step_by(PREDICT_ROWS) {
+        let end = (start + PREDICT_ROWS).min(pairs.len());
         let x = pair_inputs(
-            &expert.states[start * d..end * d],
-            &expert.next_states[start * d..end * d],
+            &pairs.states[start * d..end * d],
+            &pairs.next_states[start * d..end * d],
             d,
             norm,
         );

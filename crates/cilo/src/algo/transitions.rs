@@ -61,11 +61,6 @@ impl Transitions {
             );
         }
     }
-
-    /// M's input rows `[norm(s), norm(s')]`, `(n, 2d)`.
-    pub fn m_inputs(&self, norm: &Normaliser) -> Vec<f32> {
-        pair_inputs(&self.states, &self.next_states, self.obs_dim, norm)
-    }
 }
 
 /// Rows `[norm(s), norm(s')]` of two aligned state matrices.
@@ -176,7 +171,7 @@ mod tests {
         t.push(&[1.0, 2.0], &[0.5], &[3.0, 4.0]);
         t.push(&[5.0, 6.0], &[0.1], &[7.0, 8.0]);
         assert_eq!(t.len(), 2);
-        let x = t.m_inputs(&Normaliser::identity(2));
+        let x = pair_inputs(&t.states, &t.next_states, 2, &Normaliser::identity(2));
         assert_eq!(x, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
     }
 }
