@@ -117,6 +117,11 @@ def main():
             continue
         r = rust.get(case, float("nan"))
         print(f"{case:<28} {r:>10.4f} {t:>10.4f} {r / t:>10.3f}")
+    # Cases only cilo has: the low-latency single-state predictor, against PyTorch's one state.
+    for case, r in rust.items():
+        if case not in tr and case.startswith("pi_infer_b1_"):
+            t = tr["pi_infer_b1"]
+            print(f"{case:<28} {r:>10.4f} {t:>10.4f} {r / t:>10.3f}")
     for case, e in extra.items():
         if e:
             print(f"rust {case}: {e}")

@@ -37,6 +37,7 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     return_freed_buffers_to_the_os();
+    exit_quietly_on_a_closed_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
@@ -55,6 +56,17 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {}", error_chain(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Restores the default SIGPIPE action (Rust ignores the signal), so `cilo ... | head` ends the
+/// way other command-line tools do instead of panicking on the failed print. Files are always
+/// written to a temporary name and renamed, so a run stopped this way leaves no partial file.
+fn exit_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default is always sound.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -61,8 +61,8 @@ pub struct Network<T> {
     folded: Option<Folded<T>>,
 }
 
-/// One folded layer: weight `[out, inp]`, bias, `inp`, `out`, activation.
-type FoldedLayer<T> = (Vec<T>, Vec<T>, usize, usize, Activation);
+/// One eval-mode (folded) layer: weight `[out, inp]` row-major, bias, `inp`, `out`, activation.
+pub type FoldedLayer<T> = (Vec<T>, Vec<T>, usize, usize, Activation);
 
 /// The eval-mode network as a plain stack of linear layers.
 ///
@@ -343,6 +343,14 @@ impl<T: Float> Network<T> {
             buf_a: Vec::new(),
             buf_b: Vec::new(),
         })
+    }
+
+    /// The eval-mode network as a plain stack of linear layers: each attention block folded into
+    /// the following layer, dropout left out. Each entry is weight `[out, inp]` (row-major), bias,
+    /// `inp`, `out` and the activation. `None` when the body cannot be folded (an attention block
+    /// with no linear layer after it).
+    pub fn eval_layers(&self) -> Option<Vec<FoldedLayer<T>>> {
+        self.build_folded().map(|f| f.layers)
     }
 
     /// Eval-mode forward through the folded stack (see [`Folded`]); built on demand.

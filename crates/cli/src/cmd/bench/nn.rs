@@ -1,6 +1,6 @@
 //! `cilo bench nn`: training and inference times of M, pi and D (medians of repeated runs).
 
-use cilo::nn::{Loss, Model, NetConfig, StateStorage, TrainConfig};
+use cilo::nn::{FastPredictor, Loss, Model, NetConfig, Precision, StateStorage, TrainConfig};
 use std::time::Instant;
 
 /// Arguments of `cilo bench nn`.
@@ -131,6 +131,41 @@ fn bench(args: &Args) -> anyhow::Result<()> {
             t.push(t0.elapsed().as_secs_f64() * 1e3 / inner as f64);
         }
         rep.case(name, median(t), &[]);
+    }
+    // (c') The low-latency single-state predictor (nn::latency): f32 and f16 weights, on one
+    // and on two threads. `max_abs_diff` is its largest deviation from `predict` over 1024 states.
+    let reference = pi.predict(&xp)?.to_vec();
+    for (precision, tag) in [
+        (Precision::F32, "f32"),
+        (Precision::F16, "f16"),
+        (Precision::Bf16, "bf16"),
+    ] {
+        for threads in [1usize, 2] {
+            if threads > rayon::current_num_threads() {
+                continue;
+            }
+            let mut fast = FastPredictor::new(pi.network_mut(), precision, threads)?;
+            let mut dev = 0.0f32;
+            for (row, want) in xp.chunks_exact(sd).zip(reference.chunks_exact(ad)) {
+                for (a, b) in fast.predict(row)?.iter().zip(want) {
+                    dev = dev.max((a - b).abs());
+                }
+            }
+            let x = &xp[..sd];
+            let mut t = Vec::new();
+            for _ in 0..reps * 10 {
+                let t0 = Instant::now();
+                for _ in 0..100 {
+                    std::hint::black_box(fast.predict(std::hint::black_box(x))?);
+                }
+                t.push(t0.elapsed().as_secs_f64() * 1e3 / 100.0);
+            }
+            rep.case(
+                &format!("pi_infer_b1_fast_{tag}_t{threads}"),
+                median(t),
+                &[("max_abs_diff", f64::from(dev).into())],
+            );
+        }
     }
     drop(pi);
     // (d) D on HalfCheetah's depth-4 signature, batch 4.
