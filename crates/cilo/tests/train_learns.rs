@@ -2,10 +2,11 @@
 
 use std::path::Path;
 
-use cilo::algo::{evaluate, Trainer};
+use cilo::algo::{evaluate, evaluate_at, Trainer};
 use cilo::config::Config;
 use cilo::data::{collect_random, Dataset};
 use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
+use cilo::nn::Precision;
 
 fn run(dir: &Path, overrides: &[&str]) -> f64 {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
@@ -18,6 +19,16 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     let tmp = tempfile::tempdir().unwrap();
     let p = run(&tmp.path().join("cilo"), &["iterations=2"]);
     assert!(p >= 0.9, "CILO's P after the demo's budget: {p}");
+    // The same policy deployed through the low-latency predictor with half-size weights.
+    for precision in [Precision::F16, Precision::Bf16] {
+        let e = evaluate_at(&tmp.path().join("cilo"), "best", 20, 2, Some(precision)).unwrap();
+        assert!(
+            (e.p_mean - p).abs() < 0.05,
+            "{}: P {} against {p} in f32",
+            e.precision,
+            e.p_mean
+        );
+    }
     // Trained towards uniform-random actions instead of M's labels: same loop, no learning.
     let broken = run(
         &tmp.path().join("broken"),

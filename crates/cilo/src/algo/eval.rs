@@ -9,6 +9,7 @@ use super::state;
 use super::steps::{mean_std, performance};
 use super::trainer::{build_nets, files, open_run, References};
 use super::TrainError;
+use crate::nn::{FastPredictor, NnError, Precision};
 use envs::VecEnv;
 
 /// What `cilo eval` reports.
@@ -36,6 +37,9 @@ pub struct Evaluation {
     pub aer_top10_mean: f64,
     /// The references used.
     pub references: References,
+    /// How pi's weights were stored for the rollouts: `f32` (as trained), `f16` or `bf16` (the
+    /// low-latency predictor of `nn::latency`).
+    pub precision: String,
 }
 
 /// Evaluates the `which` checkpoint (`best` or `last`) of the run in `dir` on `episodes` fresh
@@ -45,6 +49,19 @@ pub fn evaluate(
     which: &str,
     episodes: usize,
     threads: usize,
+) -> Result<Evaluation, TrainError> {
+    evaluate_at(dir, which, episodes, threads, None)
+}
+
+/// [`evaluate`] with pi run by the low-latency single-state predictor with its weights stored in
+/// `precision` (`None`: the network as trained, in f32). It shows what f16 or bf16 weights do
+/// to P before a policy is deployed that way.
+pub fn evaluate_at(
+    dir: &Path,
+    which: &str,
+    episodes: usize,
+    threads: usize,
+    precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
     let (cfg, _, _, refs) = open_run(dir)?;
     let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
@@ -60,15 +77,38 @@ pub fn evaluate(
     let mut nets = build_nets(&cfg, d, a, sig_len)?;
     let (_, norm, progress) = state::load(&ckpt, &mut nets, d, a)?;
     let pi = &mut nets.pi;
+    // One thread: the environments' workers need the other core between calls.
+    let mut fast = match precision {
+        Some(p) => Some(FastPredictor::new(pi.network_mut(), p, 1)?),
+        None => None,
+    };
     let eps = rollout(
         &mut venv,
         episodes,
         cfg.seed.wrapping_add(1 << 40),
         |obs, _| {
-            let out = pi
-                .predict(&norm.apply_f64(obs))
-                .map_err(|e| RolloutError::Policy(e.to_string()))?;
-            Ok(out.iter().map(|&v| f64::from(v)).collect())
+            let x = norm.apply_f64(obs);
+            let policy = |e: NnError| RolloutError::Policy(e.to_string());
+            match fast.as_mut() {
+                None => Ok(pi
+                    .predict(&x)
+                    .map_err(policy)?
+                    .iter()
+                    .map(|&v| f64::from(v))
+                    .collect()),
+                Some(f) => {
+                    let mut out = Vec::with_capacity(x.len() / d * a);
+                    for row in x.chunks_exact(d) {
+                        out.extend(
+                            f.predict(row)
+                                .map_err(policy)?
+                                .iter()
+                                .map(|&v| f64::from(v)),
+                        );
+                    }
+                    Ok(out)
+                }
+            }
         },
         None,
     )?;
@@ -95,5 +135,12 @@ pub fn evaluate(
         p_top10_std,
         aer_top10_mean: mean_std(top).0,
         references: refs,
+        precision: match precision {
+            None => "f32",
+            Some(Precision::F32) => "f32-panel",
+            Some(Precision::F16) => "f16",
+            Some(Precision::Bf16) => "bf16",
+        }
+        .to_string(),
     })
 }

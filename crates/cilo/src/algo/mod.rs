@@ -10,7 +10,7 @@ pub mod steps;
 pub mod trainer;
 pub mod transitions;
 
-pub use eval::{evaluate, Evaluation};
+pub use eval::{evaluate, evaluate_at, Evaluation};
 pub use trainer::{rng_for, References, Trainer};
 
 use std::path::Path;

@@ -18,6 +18,10 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// How pi's weights are stored for the rollouts: `f32` as trained, or `f16` / `bf16` in the
+    /// low-latency single-state predictor, to see what deploying it that way does to P.
+    #[arg(long, default_value = "f32", value_parser = ["f32", "f16", "bf16"])]
+    precision: String,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -28,13 +32,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     super::init_threads(args.threads)?;
     anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1");
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let e = cilo::algo::evaluate(&args.dir, &args.checkpoint, args.episodes, threads)?;
+    let precision = match args.precision.as_str() {
+        "f16" => Some(cilo::nn::Precision::F16),
+        "bf16" => Some(cilo::nn::Precision::Bf16),
+        _ => None,
+    };
+    let e = cilo::algo::evaluate_at(
+        &args.dir,
+        &args.checkpoint,
+        args.episodes,
+        threads,
+        precision,
+    )?;
     if args.json {
         println!("{}", json!(e));
     } else {
         println!(
-            "{} checkpoint (after {} iterations), {} episodes:",
-            e.checkpoint, e.iteration, e.episodes
+            "{} checkpoint (after {} iterations), {} episodes, {} weights:",
+            e.checkpoint, e.iteration, e.episodes, e.precision
         );
         println!(
             "  P   {:.4} +- {:.4}   AER {:.2} +- {:.2}",
