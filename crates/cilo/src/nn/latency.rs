@@ -426,14 +426,7 @@ unsafe fn panel_f32(w: &[f32], x: &[f32], regs: usize, dst: *mut f32) {
     if super::sgemm::available() {
         return simd::panel_f32(w, x, regs, dst);
     }
-    let stride = regs * LANES;
-    let out = std::slice::from_raw_parts_mut(dst, stride);
-    out.fill(0.0);
-    for (p, &xp) in x.iter().enumerate() {
-        for (o, &wv) in out.iter_mut().zip(&w[p * stride..(p + 1) * stride]) {
-            *o += xp * wv;
-        }
-    }
+    panel_portable(w, x, regs, dst, |v| v);
 }
 
 /// [`panel_f32`] with f16 weights.
@@ -445,12 +438,27 @@ unsafe fn panel_f16(w: &[u16], x: &[f32], regs: usize, dst: *mut f32) {
     if super::sgemm::available() {
         return simd::panel_f16(w, x, regs, dst);
     }
+    panel_portable(w, x, regs, dst, |v| half::f16::from_bits(v).to_f32());
+}
+
+/// The portable form of [`panel_f32`] and [`panel_f16`], with `widen` turning a stored weight
+/// into f32.
+///
+/// # Safety
+/// As [`panel_f32`].
+unsafe fn panel_portable<W: Copy>(
+    w: &[W],
+    x: &[f32],
+    regs: usize,
+    dst: *mut f32,
+    widen: impl Fn(W) -> f32,
+) {
     let stride = regs * LANES;
     let out = std::slice::from_raw_parts_mut(dst, stride);
     out.fill(0.0);
     for (p, &xp) in x.iter().enumerate() {
         for (o, &wv) in out.iter_mut().zip(&w[p * stride..(p + 1) * stride]) {
-            *o += xp * half::f16::from_bits(wv).to_f32();
+            *o += xp * widen(wv);
         }
     }
 }
