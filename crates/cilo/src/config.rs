@@ -218,6 +218,11 @@ pub struct AdmissionConfig {
     /// For `all-then-fooled`: the iteration from which only fooling episodes are admitted.
     #[serde(default)]
     pub until: usize,
+    /// Most transitions `I_s` keeps (train and validation together, split by `train_fraction`);
+    /// beyond it the oldest go first. 0 (the default, as in the paper): no limit. M's pass and
+    /// the memory both grow with `I_s`, so a long run needs one.
+    #[serde(default)]
+    pub capacity: usize,
 }
 
 fn default_top_fraction() -> f64 {

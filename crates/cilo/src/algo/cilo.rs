@@ -155,6 +155,12 @@ impl Trainer {
                 row.admitted += 1;
             }
         }
+        steps::cap(
+            &mut self.agent.train,
+            &mut self.agent.val,
+            cfg.admission.capacity,
+            cfg.admission.train_fraction,
+        );
         row.is_size = self.agent.train.len() + self.agent.val.len();
         Ok(row)
     }

@@ -302,6 +302,18 @@ pub fn grow(
     val.push_path(&episode.states, &episode.actions, cut..episode.len);
 }
 
+/// Keeps `I_s` within `capacity` transitions (0: no limit) by dropping the oldest: the training
+/// split keeps `round(capacity * train_fraction)`, the validation split the rest.
+pub fn cap(train: &mut Transitions, val: &mut Transitions, capacity: usize, train_fraction: f64) {
+    if capacity == 0 {
+        return;
+    }
+    let train_cap = ((capacity as f64) * train_fraction).round() as usize;
+    let val_cap = capacity.saturating_sub(train_cap);
+    train.drop_oldest(train.len().saturating_sub(train_cap));
+    val.drop_oldest(val.len().saturating_sub(val_cap));
+}
+
 /// Mean absolute difference of two equally long vectors.
 pub fn mean_abs_diff(a: &[f32], b: &[f32]) -> f64 {
     let sum: f64 = a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum();
@@ -329,6 +341,32 @@ pub fn mean_std(x: &[f64]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn numbered(n: usize) -> Transitions {
+        let mut t = Transitions::new(1, 1);
+        for i in 0..n {
+            t.push(&[i as f64], &[i as f64], &[i as f64 + 0.5]);
+        }
+        t
+    }
+
+    #[test]
+    fn cap_drops_the_oldest_and_keeps_the_split() {
+        let (mut train, mut val) = (numbered(10), numbered(6));
+        cap(&mut train, &mut val, 0, 0.7);
+        assert_eq!((train.len(), val.len()), (10, 6), "0 means no limit");
+        cap(&mut train, &mut val, 10, 0.7);
+        assert_eq!((train.len(), val.len()), (7, 3));
+        assert_eq!(train.states, [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+        assert_eq!(train.next_states[0], 3.5);
+        assert_eq!(val.actions, [3.0, 4.0, 5.0]);
+        cap(&mut train, &mut val, 100, 0.7);
+        assert_eq!(
+            (train.len(), val.len()),
+            (7, 3),
+            "under the limit nothing changes"
+        );
+    }
 
     #[test]
     fn top_fraction_keeps_the_most_expert_like() {

@@ -50,6 +50,14 @@ impl Transitions {
         self.next_states.extend_from_slice(&other.next_states);
     }
 
+    /// Removes the `n` oldest transitions (all of them when `n >= len`).
+    pub fn drop_oldest(&mut self, n: usize) {
+        let n = n.min(self.len());
+        self.states.drain(..n * self.obs_dim);
+        self.actions.drain(..n * self.act_dim);
+        self.next_states.drain(..n * self.obs_dim);
+    }
+
     /// The transitions `range` of a state sequence `states` ((T+1, d)) and its actions ((T, |a|)).
     pub fn push_path(&mut self, states: &[f64], actions: &[f64], range: std::ops::Range<usize>) {
         let (d, a) = (self.obs_dim, self.act_dim);
