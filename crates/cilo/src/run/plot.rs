@@ -1,6 +1,6 @@
 //! PNG plots of learning curves (P and AER over iterations), drawn with plotters.
 //!
-//! Text is rendered with DejaVu Sans Mono, embedded in the binary (`assets/`, Bitstream Vera
+//! Text is rendered with DejaVu Sans (proportional: a monospaced font spaces "0.95" as "0. 95"), embedded in the binary (`assets/`, Bitstream Vera
 //! licence), so plotting needs no system fonts.
 
 use std::path::Path;
@@ -9,7 +9,7 @@ use std::sync::Once;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
 fn register_font() {
@@ -86,6 +86,7 @@ fn draw_panel<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("iteration")
         .y_desc(panel.y_label)
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .label_style(("sans-serif", 13))
         .draw()?;
     for (i, curve) in panel.curves.iter().enumerate() {
