@@ -17,6 +17,7 @@ import resource
 import subprocess
 import sys
 import time
+import warnings
 
 import torch
 import torch.nn as nn
@@ -79,6 +80,22 @@ def torch_cases(args):
                     pi(x)
                 ts.append((time.perf_counter() - t0) * 1e3 / inner)
         out[name] = median(ts)
+    # PyTorch's own int8 path for CPU inference, the peer of cilo's `int8` predictor: dynamic
+    # quantisation of every Linear (int8 weights, activations quantised on each call).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q = torch.ao.quantization.quantize_dynamic(pi, {nn.Linear}, dtype=torch.qint8)
+        x = xs[:1]
+        with torch.no_grad():
+            for _ in range(50):
+                q(x)
+            ts = []
+            for _ in range(args.reps * 10):
+                t0 = time.perf_counter()
+                for _ in range(100):
+                    q(x)
+                ts.append((time.perf_counter() - t0) * 1e3 / 100)
+        out["pi_infer_b1_torch_dynamic_int8"] = median(ts)
     del pi
     if not args.skip_d:
         d = Discriminator(D_INPUT, 2, 512, False, 0.5)
@@ -113,15 +130,18 @@ def main():
     print(f"threads {args.threads}, load {os.getloadavg()[0]:.2f}, torch {torch.__version__}")
     print(f"{'case':<28} {'rust ms':>10} {'torch ms':>10} {'rust/torch':>10}")
     for case, t in tr.items():
-        if case.startswith("_"):
+        if case.startswith("_") or case.startswith("pi_infer_b1_torch_"):
             continue
         r = rust.get(case, float("nan"))
         print(f"{case:<28} {r:>10.4f} {t:>10.4f} {r / t:>10.3f}")
     # Cases only cilo has: the low-latency single-state predictor, against PyTorch's one state.
     for case, r in rust.items():
         if case not in tr and case.startswith("pi_infer_b1_"):
-            t = tr["pi_infer_b1"]
-            print(f"{case:<28} {r:>10.4f} {t:>10.4f} {r / t:>10.3f}")
+            # Against PyTorch's f32 call, and the int8 predictor also against PyTorch's int8.
+            peers = ["pi_infer_b1"] + (["pi_infer_b1_torch_dynamic_int8"] if "int8" in case else [])
+            for peer in peers:
+                t = tr[peer]
+                print(f"{case:<28} {r:>10.4f} {t:>10.4f} {r / t:>10.3f}  (torch: {peer})")
     for case, e in extra.items():
         if e:
             print(f"rust {case}: {e}")

@@ -1,5 +1,5 @@
 //! The low-latency single-row predictor: equal to `predict` in f32 on one and two threads,
-//! within the stated half-precision error in f16, across many calls and across the helper
+//! within the stated error in f16, bf16 and int8, across many calls and across the helper
 //! thread's parking; bad configurations and inputs are errors.
 
 use cilo::nn::{FastPredictor, Loss, Model, NetConfig, NnError, Precision, TrainConfig};
@@ -90,6 +90,49 @@ fn f16_stays_within_half_precision_error() {
 }
 
 #[test]
+fn bf16_and_int8_stay_within_their_error() {
+    let mut pi = trained_policy();
+    let x = data(300, 11, 6);
+    // Measured on this policy: bf16 about 5e-4, int8 about 2e-3 (`cilo bench nn` prints the
+    // same figure for the untrained Hopper pi). The bounds leave a factor of about 10.
+    for (precision, bound) in [(Precision::Bf16, 5e-3), (Precision::Int8, 2e-2)] {
+        for threads in [1, 2] {
+            let mut fast = FastPredictor::new(pi.network_mut(), precision, threads).unwrap();
+            let (worst, scale) = deviation(&mut pi, &mut fast, &x, 11);
+            assert!(worst > 0.0, "{precision} gave exactly the f32 result");
+            assert!(
+                worst <= bound * scale.max(1.0),
+                "{precision} on {threads} threads: max deviation {worst}"
+            );
+        }
+    }
+}
+
+#[test]
+fn int8_keeps_narrow_layers_in_f32() {
+    // Hidden width 32: every layer is narrower than 64, so nothing is quantised.
+    let mut pi: Model<f32> = Model::new(
+        NetConfig::policy(11, 3).with_hidden(32).with_seed(5),
+        TrainConfig::new(Loss::L1, 1e-3).authors(),
+    )
+    .unwrap();
+    let x = data(50, 11, 9);
+    let mut fast = FastPredictor::new(pi.network_mut(), Precision::Int8, 2).unwrap();
+    let (worst, _) = deviation(&mut pi, &mut fast, &x, 11);
+    assert!(worst <= 2e-6, "max deviation {worst}");
+}
+
+#[test]
+fn precision_names_round_trip() {
+    for p in Precision::ALL {
+        assert_eq!(p.name().parse::<Precision>().unwrap(), p);
+        assert_eq!(p.to_string(), p.name());
+    }
+    let err = "fp8".parse::<Precision>().unwrap_err().to_string();
+    assert!(err.contains("int8") && err.contains("fp8"), "{err}");
+}
+
+#[test]
 fn the_helper_survives_parking_and_many_calls() {
     let mut pi = trained_policy();
     let x = data(3, 11, 7);
@@ -129,4 +172,8 @@ fn bad_threads_and_inputs_are_errors() {
         Err(NnError::Shape { expected, got, .. }) => assert_eq!((expected, got), (11, 10)),
         other => panic!("expected a shape error, got {other:?}"),
     }
+    let mut x = vec![0.5f32; 11];
+    x[4] = f32::NAN;
+    let err = fast.predict(&x).unwrap_err().to_string();
+    assert!(err.contains("entry 4") && err.contains("finite"), "{err}");
 }

@@ -28,6 +28,7 @@ fn portable_kernels_agree_with_predict() {
         (Precision::F32, 2e-6),
         (Precision::F16, 2e-3),
         (Precision::Bf16, 1e-2),
+        (Precision::Int8, 5e-2),
     ] {
         for threads in [1, 2] {
             let mut fast = FastPredictor::new(pi.network_mut(), precision, threads).unwrap();

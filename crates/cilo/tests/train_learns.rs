@@ -19,8 +19,9 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     let tmp = tempfile::tempdir().unwrap();
     let p = run(&tmp.path().join("cilo"), &["iterations=2"]);
     assert!(p >= 0.9, "CILO's P after the demo's budget: {p}");
-    // The same policy deployed through the low-latency predictor with half-size weights.
-    for precision in [Precision::F16, Precision::Bf16] {
+    // The same policy deployed through the low-latency predictor with half-size (f16, bf16)
+    // and quarter-size (int8) weights.
+    for precision in [Precision::F16, Precision::Bf16, Precision::Int8] {
         let e = evaluate_at(&tmp.path().join("cilo"), "best", 20, 2, Some(precision)).unwrap();
         assert!(
             (e.p_mean - p).abs() < 0.05,

@@ -138,8 +138,7 @@ pub fn evaluate_at(
         precision: match precision {
             None => "f32",
             Some(Precision::F32) => "f32-panel",
-            Some(Precision::F16) => "f16",
-            Some(Precision::Bf16) => "bf16",
+            Some(p) => p.name(),
         }
         .to_string(),
     })

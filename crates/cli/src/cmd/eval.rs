@@ -18,9 +18,12 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// How pi's weights are stored for the rollouts: `f32` as trained, or `f16` / `bf16` in the
-    /// low-latency single-state predictor, to see what deploying it that way does to P.
-    #[arg(long, default_value = "f32", value_parser = ["f32", "f16", "bf16"])]
+    /// How pi's weights are stored for the rollouts: `f32` as trained (the batched forward
+    /// pass), or `f16` / `bf16` / `int8` in the low-latency single-state predictor, to see what
+    /// deploying it that way does to P.
+    #[arg(long, default_value = "f32",
+          value_parser = clap::builder::PossibleValuesParser::new(
+              cilo::nn::Precision::ALL.map(|p| p.name())))]
     precision: String,
     /// One JSON object instead of text.
     #[arg(long)]
@@ -33,9 +36,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1");
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let precision = match args.precision.as_str() {
-        "f16" => Some(cilo::nn::Precision::F16),
-        "bf16" => Some(cilo::nn::Precision::Bf16),
-        _ => None,
+        "f32" => None,
+        name => Some(name.parse::<cilo::nn::Precision>()?),
     };
     let e = cilo::algo::evaluate_at(
         &args.dir,

@@ -132,14 +132,11 @@ fn bench(args: &Args) -> anyhow::Result<()> {
         }
         rep.case(name, median(t), &[]);
     }
-    // (c') The low-latency single-state predictor (nn::latency): f32 and f16 weights, on one
+    // (c') The low-latency single-state predictor (nn::latency), in every precision, on one
     // and on two threads. `max_abs_diff` is its largest deviation from `predict` over 1024 states.
     let reference = pi.predict(&xp)?.to_vec();
-    for (precision, tag) in [
-        (Precision::F32, "f32"),
-        (Precision::F16, "f16"),
-        (Precision::Bf16, "bf16"),
-    ] {
+    for precision in Precision::ALL {
+        let tag = precision.name().replace('-', "");
         for threads in [1usize, 2] {
             if threads > rayon::current_num_threads() {
                 continue;
