@@ -9,6 +9,14 @@ random actions drawn beforehand, reset when an episode ends), then runs
 machine load, and prints the ratios:
     single = cilo one env, one thread / Gymnasium       (bars: >= 2.5 on Hopper-v5, >= 2 on all)
     vec    = cilo vectorised env on T threads / cilo single   (bar: >= 1.8 with T = 2)
+
+Two ceilings come from the same `cilo bench envs` run:
+    mujoco only = env steps / seconds spent inside libmujoco's calls (mj_step, mj_rnePostConstraint,
+                  reset) in cilo's single-env loop. No binding of the same libmujoco steps one env
+                  faster, so bound = mujoco only / Gymnasium is the largest `single` ratio there is.
+                  (Gymnasium's own calls into the same library take longer than cilo's.)
+    independent = T single envs on T threads with no coordination; indep = that / cilo single is
+                  what the cores give, the ceiling of `vec`.
 """
 
 import argparse
@@ -52,7 +60,8 @@ def cilo_rates(cilo, env_id, steps, threads):
         check=True, capture_output=True, text=True,
     ).stdout
     line = [json.loads(l) for l in out.splitlines() if l.startswith("{")][0]
-    return line["single_steps_per_s"], line["vec_steps_per_s"]
+    return (line["single_steps_per_s"], line["vec_steps_per_s"], line["mujoco_only_steps_per_s"],
+            line["independent_steps_per_s"])
 
 
 def main():
@@ -67,22 +76,26 @@ def main():
         sys.exit(f"{args.cilo} not found: run cargo build --release (or pass --cilo / CILO_BIN)")
     print(f"# load average before: {os.getloadavg()}", file=sys.stderr)
     if not args.json:
-        print(f"{'env':<22} {'gymnasium':>10} {'cilo 1thr':>10} {'ratio':>6} "
-              f"{'cilo vec':>10} {'vec/1thr':>8}  bars")
+        print(f"{'env':<22} {'gymnasium':>10} {'cilo 1thr':>10} {'ratio':>6} {'mujoco only':>11} "
+              f"{'bound':>6} {'cilo vec':>10} {'vec/1thr':>8} {'indep':>6}  bars")
     ok_all = True
     for env_id in args.tasks.split(","):
         g = gym_rate(env_id, args.steps)
-        one, vec = cilo_rates(args.cilo, env_id, args.steps, args.threads)
-        ratio, scale = one / g, vec / one
+        one, vec, mj, free = cilo_rates(args.cilo, env_id, args.steps, args.threads)
+        ratio, scale, bound, indep = one / g, vec / one, mj / g, free / one
         bar = 2.5 if env_id == "Hopper-v5" else 2.0
         ok = ratio >= bar and (args.threads != 2 or scale >= 1.8)
         ok_all &= ok
         if args.json:
             print(json.dumps({"env": env_id, "gymnasium_steps_per_s": g, "cilo_single_steps_per_s": one,
                               "cilo_vec_steps_per_s": vec, "vec_threads": args.threads,
-                              "single_ratio": ratio, "vec_over_single": scale, "bars_met": ok}))
+                              "single_ratio": ratio, "vec_over_single": scale,
+                              "mujoco_only_steps_per_s": mj, "single_ratio_bound": bound,
+                              "independent_steps_per_s": free, "independent_over_single": indep,
+                              "bars_met": ok}))
         else:
-            print(f"{env_id:<22} {g:>10.0f} {one:>10.0f} {ratio:>5.2f}x {vec:>10.0f} {scale:>7.2f}x  "
+            print(f"{env_id:<22} {g:>10.0f} {one:>10.0f} {ratio:>5.2f}x {mj:>11.0f} {bound:>5.2f}x "
+                  f"{vec:>10.0f} {scale:>7.2f}x {indep:>5.2f}x  "
                   f"{'ok' if ok else 'MISSED'} (single >= {bar}x)")
     print(f"# load average after: {os.getloadavg()}", file=sys.stderr)
     return 0 if ok_all else 1

@@ -2,11 +2,21 @@
 
 use std::time::Instant;
 
+use crate::sim::{mujoco_time, profile_mujoco};
 use crate::{make, Env, EnvError, VecEnv};
 
 /// Env steps per second of one env on the calling thread, with uniformly random actions
 /// (pre-drawn) and a reset whenever an episode ends; `steps` timed after `steps / 10` warm-up.
 pub fn single_env_rate(spec: &str, steps: usize) -> Result<f64, EnvError> {
+    single_env_loop(spec, steps, || {})
+}
+
+/// [`single_env_rate`], calling `before_timing` between the warm-up and the timed steps.
+fn single_env_loop(
+    spec: &str,
+    steps: usize,
+    before_timing: impl FnOnce(),
+) -> Result<f64, EnvError> {
     let mut env = make(spec)?;
     let a = env.action_dim();
     let rows = 1000;
@@ -24,6 +34,7 @@ pub fn single_env_rate(spec: &str, steps: usize) -> Result<f64, EnvError> {
         Ok(())
     };
     run(&mut env, steps / 10)?;
+    before_timing();
     let t0 = Instant::now();
     run(&mut env, steps.max(1))?;
     Ok(steps.max(1) as f64 / t0.elapsed().as_secs_f64())
@@ -54,4 +65,31 @@ pub fn vec_env_rate(
     let t0 = Instant::now();
     run(&mut venv, iters)?;
     Ok((iters * copies) as f64 / t0.elapsed().as_secs_f64())
+}
+
+/// The rate libmujoco alone allows one env: [`single_env_rate`]'s loop with the time inside
+/// libmujoco's calls (stepping, `mj_rnePostConstraint`, reset) measured; returns `(steps/s,
+/// steps/s counting only that time)`. No binding of the same library can step one env faster
+/// than the second figure on this machine.
+pub fn mujoco_only_rate(spec: &str, steps: usize) -> Result<(f64, f64), EnvError> {
+    let result = single_env_loop(spec, steps, || profile_mujoco(true));
+    let spent = mujoco_time().as_secs_f64();
+    profile_mujoco(false);
+    let rate = result?;
+    Ok((rate, steps.max(1) as f64 / spent))
+}
+
+/// Summed env steps per second of `threads` independent single envs, one per thread, started
+/// together: what the cores give with no coordination at all, the ceiling of a vectorised env.
+pub fn independent_rate(spec: &str, threads: usize, steps: usize) -> Result<f64, EnvError> {
+    let rates: Vec<Result<f64, EnvError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads.max(1))
+            .map(|_| s.spawn(|| single_env_rate(spec, steps)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    rates.into_iter().sum()
 }

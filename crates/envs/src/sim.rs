@@ -2,8 +2,9 @@
 //! Gymnasium `MujocoEnv` base class performs.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
 use mujoco_rs::prelude::{MjData, MjLogMessage, MjModel, MjtLogLevel};
 
@@ -20,6 +21,36 @@ pub(crate) struct Sim {
     pub nbody: usize,
     /// The model's integration time step.
     pub timestep: f64,
+}
+
+/// Whether [`Sim`] times its calls into libmujoco (see [`mujoco_time`]).
+static PROFILE: AtomicBool = AtomicBool::new(false);
+/// Nanoseconds spent inside libmujoco's `mj_step`, `mj_rnePostConstraint`, `mj_resetData` and
+/// `mj_forward` while [`PROFILE`] was on, over every thread.
+static MUJOCO_NANOS: AtomicU64 = AtomicU64::new(0);
+
+/// Switches the timing of libmujoco's calls on (and zeroes the total) or off. Used by
+/// `cilo bench envs` for the rate libmujoco alone allows; it costs two clock reads per call.
+pub fn profile_mujoco(on: bool) {
+    MUJOCO_NANOS.store(0, Ordering::SeqCst);
+    PROFILE.store(on, Ordering::SeqCst);
+}
+
+/// Time spent inside libmujoco since [`profile_mujoco`]`(true)`.
+pub fn mujoco_time() -> Duration {
+    Duration::from_nanos(MUJOCO_NANOS.load(Ordering::SeqCst))
+}
+
+/// Runs `f` (a call into libmujoco), timed when profiling is on.
+#[inline]
+fn timed<R>(f: impl FnOnce() -> R) -> R {
+    if !PROFILE.load(Ordering::Relaxed) {
+        return f();
+    }
+    let t0 = Instant::now();
+    let r = f();
+    MUJOCO_NANOS.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    r
 }
 
 /// Loads (once per process) the model of an embedded XML file.
@@ -141,7 +172,7 @@ impl Sim {
 
     /// `mj_resetData`.
     pub fn reset_data(&mut self) {
-        self.data.reset();
+        timed(|| self.data.reset());
     }
 
     /// Gymnasium's `MujocoEnv.set_state`: writes qpos and qvel, then `mj_forward`.
@@ -149,7 +180,7 @@ impl Sim {
     pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) {
         self.data.qpos_mut().copy_from_slice(qpos);
         self.data.qvel_mut().copy_from_slice(qvel);
-        self.data.forward();
+        timed(|| self.data.forward());
     }
 
     /// Gymnasium's `do_simulation`: writes `ctrl` (MuJoCo clamps it to the control range),
@@ -157,11 +188,13 @@ impl Sim {
     /// (it only computes `cacc`/`cfrc_int`/`cfrc_ext`, which no later step reads).
     pub fn step(&mut self, ctrl: &[f64], n: usize, rne_post_constraint: bool) {
         self.data.ctrl_mut().copy_from_slice(ctrl);
-        for _ in 0..n {
-            self.data.step();
-        }
-        if rne_post_constraint {
-            self.data.rne_post_constraint();
-        }
+        timed(|| {
+            for _ in 0..n {
+                self.data.step();
+            }
+            if rne_post_constraint {
+                self.data.rne_post_constraint();
+            }
+        });
     }
 }

@@ -1,5 +1,7 @@
 //! `cilo bench envs`: environment steps per second with random actions, one env on one thread
-//! and the vectorised env on several threads, for every task.
+//! and the vectorised env on several threads, for every task; and the two ceilings they are
+//! measured against: the rate libmujoco's own calls allow one env, and independent envs on as
+//! many threads as the vectorised env has.
 
 /// Arguments of `cilo bench envs`.
 #[derive(clap::Args)]
@@ -33,25 +35,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     if !args.json {
         println!(
-            "{:<22} {:>14} {:>22} {:>8}",
+            "{:<22} {:>14} {:>14} {:>22} {:>8} {:>18}",
             "env",
             "single steps/s",
+            "mujoco only",
             format!("vec {}x{}thr steps/s", args.copies, args.threads),
-            "speedup"
+            "speedup",
+            format!("{} independent", args.threads),
         );
     }
     for id in &ids {
         let one = envs::bench::single_env_rate(id, args.steps)?;
+        // The share of libmujoco's calls, from a second (timed) run, applied to the first.
+        let (profiled, mujoco_profiled) = envs::bench::mujoco_only_rate(id, args.steps)?;
+        let mujoco = one * mujoco_profiled / profiled;
         let vec = envs::bench::vec_env_rate(id, args.copies, args.threads, args.steps)?;
+        let free = envs::bench::independent_rate(id, args.threads, args.steps)?;
         if args.json {
             let line = serde_json::json!({
                 "env": id, "single_steps_per_s": one, "vec_steps_per_s": vec,
                 "vec_threads": args.threads, "vec_copies": args.copies,
                 "steps": args.steps, "vec_speedup": vec / one,
+                "mujoco_only_steps_per_s": mujoco, "independent_steps_per_s": free,
             });
             println!("{line}");
         } else {
-            println!("{id:<22} {one:>14.0} {vec:>22.0} {:>7.2}x", vec / one);
+            println!(
+                "{id:<22} {one:>14.0} {mujoco:>14.0} {vec:>22.0} {:>7.2}x {free:>18.0}",
+                vec / one
+            );
         }
     }
     Ok(())
