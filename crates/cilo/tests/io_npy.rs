@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use cilo::io::{
-    encode_npy, parse_npy, read_npy, read_npz, write_npy, write_npz, ArrayData, IoError, NpyArray,
+    encode_npy, parse_npy, read_npy, read_npz, write_npy, write_npz, write_npz_views, ArrayData,
+    IoError, NpyArray, NpyView,
 };
 
 fn fixture(name: &str) -> PathBuf {
@@ -327,4 +328,41 @@ fn writing_checks_shapes_and_keys() {
     ));
     let e = write_npy(&dir.path().join("no/such/dir/x.npy"), &a).unwrap_err();
     assert!(e.to_string().contains("x.npy"), "{e}");
+}
+
+#[test]
+fn borrowed_views_write_the_same_file_as_owned_arrays() {
+    let dir = tempfile::tempdir().unwrap();
+    // More elements than one write buffer (16,384), and every dtype's path through `view`.
+    let big: Vec<f32> = (0..40_000).map(|i| i as f32 * 0.25 - 7.0).collect();
+    let owned = [
+        ("s", NpyArray::from_f32(vec![10_000, 4], big.clone())),
+        ("b", NpyArray::from_bool(vec![3], vec![true, false, true])),
+        ("i", NpyArray::from_i64(vec![2], vec![-5, 1 << 40])),
+        ("x", NpyArray::scalar_f64(0.1)),
+    ];
+    let (a, b) = (dir.path().join("owned.npz"), dir.path().join("views.npz"));
+    let refs: Vec<(&str, &NpyArray)> = owned.iter().map(|(k, v)| (*k, v)).collect();
+    write_npz(&a, &refs).unwrap();
+    let mut views: Vec<(&str, NpyView<'_>)> = owned.iter().map(|(k, v)| (*k, v.view())).collect();
+    views[0].1 = NpyView::f32(vec![10_000, 4], &big);
+    write_npz_views(&b, &views).unwrap();
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let back = read_npz(&b).unwrap();
+    assert_eq!(back["s"], owned[0].1);
+    // A view whose shape does not match its data is refused before any file exists.
+    let c = dir.path().join("bad.npz");
+    let e = write_npz_views(&c, &[("s", NpyView::f32(vec![3, 3], &big[..8]))]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IoError::ShapeMismatch {
+                expected: 9,
+                got: 8,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(!c.exists());
 }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::transitions::{Normaliser, Transitions};
-use crate::io::{read_npz, write_npz, NpyArray};
+use crate::io::{read_npz, write_npz, write_npz_views, NpyArray, NpyView};
 use crate::nn::{checkpoint, Model};
 
 /// The three networks.
@@ -97,32 +97,36 @@ pub fn save(
             .map_err(|e| fail(&tmp, e))?;
         }
     }
-    let t = |x: &Transitions, rows_of: usize, w: usize| {
-        NpyArray::from_f32(vec![rows_of, w], x.states.clone())
-    };
+    // Borrowed, not cloned: I_s is the largest thing a run holds (hundreds of MB late in a long
+    // run), and a copy here was the run's memory peak.
     let (tr, va) = (&data.train, &data.val);
     let arrays = [
-        ("train_states", t(tr, tr.len(), tr.obs_dim)),
+        (
+            "train_states",
+            NpyView::f32(vec![tr.len(), tr.obs_dim], &tr.states),
+        ),
         (
             "train_actions",
-            NpyArray::from_f32(vec![tr.len(), tr.act_dim], tr.actions.clone()),
+            NpyView::f32(vec![tr.len(), tr.act_dim], &tr.actions),
         ),
         (
             "train_next_states",
-            NpyArray::from_f32(vec![tr.len(), tr.obs_dim], tr.next_states.clone()),
+            NpyView::f32(vec![tr.len(), tr.obs_dim], &tr.next_states),
         ),
-        ("val_states", t(va, va.len(), va.obs_dim)),
+        (
+            "val_states",
+            NpyView::f32(vec![va.len(), va.obs_dim], &va.states),
+        ),
         (
             "val_actions",
-            NpyArray::from_f32(vec![va.len(), va.act_dim], va.actions.clone()),
+            NpyView::f32(vec![va.len(), va.act_dim], &va.actions),
         ),
         (
             "val_next_states",
-            NpyArray::from_f32(vec![va.len(), va.obs_dim], va.next_states.clone()),
+            NpyView::f32(vec![va.len(), va.obs_dim], &va.next_states),
         ),
     ];
-    let refs: Vec<(&str, &NpyArray)> = arrays.iter().map(|(k, a)| (*k, a)).collect();
-    write_npz(&tmp.join("is.npz"), &refs).map_err(|e| fail(&tmp, e))?;
+    write_npz_views(&tmp.join("is.npz"), &arrays).map_err(|e| fail(&tmp, e))?;
     let d = norm.mean.len();
     let mean = NpyArray::from_f32(vec![d], norm.mean.clone());
     let std = NpyArray::from_f32(vec![d], norm.std.clone());

@@ -105,6 +105,86 @@ impl ArrayData {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// The same elements, borrowed.
+    pub fn view(&self) -> ArrayRef<'_> {
+        match self {
+            ArrayData::F32(v) => ArrayRef::F32(v),
+            ArrayData::F64(v) => ArrayRef::F64(v),
+            ArrayData::Bool(v) => ArrayRef::Bool(v),
+            ArrayData::I64(v) => ArrayRef::I64(v),
+            ArrayData::I32(v) => ArrayRef::I32(v),
+            ArrayData::U8(v) => ArrayRef::U8(v),
+        }
+    }
+}
+
+/// Borrowed element data of an array, in C order: what [`NpyView`] writes without a copy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArrayRef<'a> {
+    /// float32
+    F32(&'a [f32]),
+    /// float64
+    F64(&'a [f64]),
+    /// bool
+    Bool(&'a [bool]),
+    /// int64
+    I64(&'a [i64]),
+    /// int32
+    I32(&'a [i32]),
+    /// uint8
+    U8(&'a [u8]),
+}
+
+impl ArrayRef<'_> {
+    /// The element type.
+    pub fn dtype(&self) -> Dtype {
+        match self {
+            ArrayRef::F32(_) => Dtype::F32,
+            ArrayRef::F64(_) => Dtype::F64,
+            ArrayRef::Bool(_) => Dtype::Bool,
+            ArrayRef::I64(_) => Dtype::I64,
+            ArrayRef::I32(_) => Dtype::I32,
+            ArrayRef::U8(_) => Dtype::U8,
+        }
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        match self {
+            ArrayRef::F32(v) => v.len(),
+            ArrayRef::F64(v) => v.len(),
+            ArrayRef::Bool(v) => v.len(),
+            ArrayRef::I64(v) => v.len(),
+            ArrayRef::I32(v) => v.len(),
+            ArrayRef::U8(v) => v.len(),
+        }
+    }
+
+    /// True when there are no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A borrowed n-dimensional array: `shape` and C-order data that another structure owns, for
+/// writing large arrays (a run's I_s) without copying them first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyView<'a> {
+    /// Dimensions; `[]` is a scalar (one element).
+    pub shape: Vec<usize>,
+    /// The elements; their number should equal the product of `shape` (writing checks it).
+    pub data: ArrayRef<'a>,
+}
+
+impl<'a> NpyView<'a> {
+    /// A borrowed float32 array.
+    pub fn f32(shape: Vec<usize>, data: &'a [f32]) -> Self {
+        NpyView {
+            shape,
+            data: ArrayRef::F32(data),
+        }
+    }
 }
 
 /// An n-dimensional array as stored in a .npy file: `shape` (empty for a scalar) and C-order data.
@@ -117,6 +197,14 @@ pub struct NpyArray {
 }
 
 impl NpyArray {
+    /// The array, borrowed.
+    pub fn view(&self) -> NpyView<'_> {
+        NpyView {
+            shape: self.shape.clone(),
+            data: self.data.view(),
+        }
+    }
+
     /// A float64 array. The shape's product should equal `data.len()`; writing checks it.
     pub fn from_f64(shape: Vec<usize>, data: Vec<f64>) -> Self {
         NpyArray {

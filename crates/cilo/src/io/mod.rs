@@ -15,10 +15,10 @@ use std::fs::File;
 use std::io::{BufReader, Write};
 use std::path::Path;
 
-pub use array::{ArrayData, Dtype, NpyArray};
+pub use array::{ArrayData, ArrayRef, Dtype, NpyArray, NpyView};
 pub(crate) use atomic::write_atomic;
 pub use error::{ConvertError, IoError, SUPPORTED_DTYPES};
-pub use npz::{read_npz, write_npz};
+pub use npz::{read_npz, write_npz, write_npz_views};
 
 use error::os;
 

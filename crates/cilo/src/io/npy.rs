@@ -6,7 +6,7 @@
 
 use std::io::Read;
 
-use super::array::{ArrayData, Dtype, NpyArray};
+use super::array::{ArrayData, ArrayRef, Dtype, NpyArray, NpyView};
 use super::error::IoError;
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
@@ -432,25 +432,39 @@ fn decode(dtype: Dtype, b: &[u8], file: &str) -> Result<ArrayData, IoError> {
     })
 }
 
-/// Serialises an array (version 1.0 header when it fits, else 2.0), checking shape against data.
+/// The whole .npy file of `a`, in memory.
 pub(crate) fn encode(a: &NpyArray, file: &str) -> Result<Vec<u8>, IoError> {
-    let expected = a
+    let v = a.view();
+    let mut out = header(&v, file)?;
+    out.reserve(v.data.len() * v.data.dtype().size());
+    write_data(v.data, &mut out).map_err(|e| IoError::Os {
+        file: file.to_string(),
+        action: "encoding",
+        source: e,
+    })?;
+    Ok(out)
+}
+
+/// The .npy header of `v` (magic, version, the padded dict), after checking that the shape
+/// matches the data.
+pub(crate) fn header(v: &NpyView<'_>, file: &str) -> Result<Vec<u8>, IoError> {
+    let expected = v
         .shape
         .iter()
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
         .ok_or_else(|| IoError::ShapeOverflow {
             file: file.to_string(),
-            shape: a.shape.clone(),
+            shape: v.shape.clone(),
         })?;
-    if expected != a.len() {
+    if expected != v.data.len() {
         return Err(IoError::ShapeMismatch {
             file: file.to_string(),
-            shape: a.shape.clone(),
+            shape: v.shape.clone(),
             expected,
-            got: a.len(),
+            got: v.data.len(),
         });
     }
-    let shape = match a.shape.as_slice() {
+    let shape = match v.shape.as_slice() {
         [] => "()".to_string(),
         [n] => format!("({n},)"),
         dims => format!(
@@ -463,7 +477,7 @@ pub(crate) fn encode(a: &NpyArray, file: &str) -> Result<Vec<u8>, IoError> {
     };
     let mut dict = format!(
         "{{'descr': '{}', 'fortran_order': False, 'shape': {}, }}",
-        a.dtype().descr(),
+        v.data.dtype().descr(),
         shape
     );
     let (version, len_bytes) = if dict.len() + 12 < 65_000 {
@@ -475,7 +489,7 @@ pub(crate) fn encode(a: &NpyArray, file: &str) -> Result<Vec<u8>, IoError> {
     let pad = (64 - unpadded % 64) % 64;
     dict.extend(std::iter::repeat_n(' ', pad));
     dict.push('\n');
-    let mut out = Vec::with_capacity(6 + 2 + len_bytes + dict.len() + a.len() * a.dtype().size());
+    let mut out = Vec::with_capacity(6 + 2 + len_bytes + dict.len());
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&[version, 0]);
     if len_bytes == 2 {
@@ -484,21 +498,33 @@ pub(crate) fn encode(a: &NpyArray, file: &str) -> Result<Vec<u8>, IoError> {
         out.extend_from_slice(&(dict.len() as u32).to_le_bytes());
     }
     out.extend_from_slice(dict.as_bytes());
-    match &a.data {
-        ArrayData::F32(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::F64(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::I32(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::I64(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::U8(v) => out.extend_from_slice(v),
-        ArrayData::Bool(v) => out.extend(v.iter().map(|&b| b as u8)),
-    }
     Ok(out)
+}
+
+/// Writes the elements little-endian, through a small buffer (no copy of the whole array).
+pub(crate) fn write_data(data: ArrayRef<'_>, w: &mut impl std::io::Write) -> std::io::Result<()> {
+    const CHUNK: usize = 1 << 14;
+    fn each<T: Copy, const N: usize>(
+        v: &[T],
+        w: &mut impl std::io::Write,
+        bytes: impl Fn(T) -> [u8; N],
+    ) -> std::io::Result<()> {
+        let mut buf = Vec::with_capacity(CHUNK * N);
+        for chunk in v.chunks(CHUNK) {
+            buf.clear();
+            for &x in chunk {
+                buf.extend_from_slice(&bytes(x));
+            }
+            w.write_all(&buf)?;
+        }
+        Ok(())
+    }
+    match data {
+        ArrayRef::F32(v) => each(v, w, f32::to_le_bytes),
+        ArrayRef::F64(v) => each(v, w, f64::to_le_bytes),
+        ArrayRef::I32(v) => each(v, w, i32::to_le_bytes),
+        ArrayRef::I64(v) => each(v, w, i64::to_le_bytes),
+        ArrayRef::U8(v) => w.write_all(v),
+        ArrayRef::Bool(v) => each(v, w, |b| [u8::from(b)]),
+    }
 }

@@ -9,7 +9,7 @@ use zip::result::ZipError;
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
 
-use super::array::NpyArray;
+use super::array::{NpyArray, NpyView};
 use super::atomic::write_atomic;
 use super::error::{os, IoError};
 use super::npy;
@@ -99,6 +99,13 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, IoError> {
 
 /// Writes arrays to an .npz file (uncompressed entries `key.npy`, like `numpy.savez`), atomically.
 pub fn write_npz(path: &Path, arrays: &[(&str, &NpyArray)]) -> Result<(), IoError> {
+    let views: Vec<(&str, NpyView<'_>)> = arrays.iter().map(|(k, a)| (*k, a.view())).collect();
+    write_npz_views(path, &views)
+}
+
+/// [`write_npz`] for borrowed arrays: the data go from the caller's buffers to the file through
+/// a small buffer, so writing needs no second copy of them in memory.
+pub fn write_npz_views(path: &Path, arrays: &[(&str, NpyView<'_>)]) -> Result<(), IoError> {
     let file = path.display().to_string();
     let mut seen = std::collections::BTreeSet::new();
     for (key, _) in arrays {
@@ -116,10 +123,10 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &NpyArray)]) -> Result<(), IoErro
             });
         }
     }
-    // Encode first so that shape errors surface before any file is created.
-    let encoded = arrays
+    // Headers first, so that shape errors surface before any file is created.
+    let headers = arrays
         .iter()
-        .map(|(key, a)| Ok((*key, npy::encode(a, &format!("{file}[{key}.npy]"))?)))
+        .map(|(key, a)| npy::header(a, &format!("{file}[{key}.npy]")))
         .collect::<Result<Vec<_>, IoError>>()?;
     write_atomic(path, |f, file| {
         let zip_err = |e: ZipError| IoError::Os {
@@ -128,13 +135,15 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &NpyArray)]) -> Result<(), IoErro
             source: std::io::Error::other(e),
         };
         let mut zip = ZipWriter::new(BufWriter::new(f));
-        for (key, bytes) in &encoded {
+        for ((key, a), header) in arrays.iter().zip(&headers) {
+            let size = header.len() as u64 + (a.data.len() * a.data.dtype().size()) as u64;
             let options = SimpleFileOptions::default()
                 .compression_method(CompressionMethod::Stored)
-                .large_file(bytes.len() as u64 >= u32::MAX as u64);
+                .large_file(size >= u32::MAX as u64);
             zip.start_file(format!("{key}.npy"), options)
                 .map_err(zip_err)?;
-            zip.write_all(bytes).map_err(os(file, "writing"))?;
+            zip.write_all(header).map_err(os(file, "writing"))?;
+            npy::write_data(a.data, &mut zip).map_err(os(file, "writing"))?;
         }
         let mut w = zip.finish().map_err(zip_err)?;
         w.flush().map_err(os(file, "writing"))
