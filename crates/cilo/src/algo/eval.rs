@@ -7,7 +7,7 @@ use serde::Serialize;
 use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::steps::{mean_std, performance};
-use super::trainer::{build_nets, files, open_run, References};
+use super::trainer::{build_policy, files, open_run, References};
 use super::TrainError;
 use crate::nn::{FastPredictor, NnError, Precision};
 use envs::VecEnv;
@@ -73,10 +73,9 @@ pub fn evaluate_at(
     })?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
-    let sig_len = pathsig::sig_length(d, cfg.d.depth).map_err(TrainError::Signature)?;
-    let mut nets = build_nets(&cfg, d, a, sig_len)?;
-    let (_, norm, progress) = state::load(&ckpt, &mut nets, d, a)?;
-    let pi = &mut nets.pi;
+    let mut pi = build_policy(&cfg, d, a)?;
+    let (norm, progress) = state::load_policy(&ckpt, &mut pi, d)?;
+    let pi = &mut pi;
     // One thread: the environments' workers need the other core between calls.
     let mut fast = match precision {
         Some(p) => Some(FastPredictor::new(pi.network_mut(), p, 1)?),

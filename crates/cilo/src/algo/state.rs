@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::transitions::{Normaliser, Transitions};
-use crate::io::{read_npz, write_npz, write_npz_views, NpyArray, NpyView};
+use crate::io::{read_npz, write_npz, write_npz_views, ArrayData, NpyArray, NpyView};
 use crate::nn::{checkpoint, Model};
 
 /// The three networks.
@@ -191,17 +191,12 @@ pub fn load(
             .map_err(|e| fail(dir, e))?;
         }
     }
-    let arrays = read_npz(&dir.join("is.npz")).map_err(|e| fail(dir, e))?;
-    let get = |key: &str, width: usize| -> Result<Vec<f32>, CheckpointError> {
+    let mut arrays = read_npz(&dir.join("is.npz")).map_err(|e| fail(dir, e))?;
+    // Moved out of the file's arrays, not copied: I_s is the largest thing a run holds.
+    let mut take = |key: &str, width: usize| -> Result<Vec<f32>, CheckpointError> {
         let a = arrays
-            .get(key)
+            .remove(key)
             .ok_or_else(|| fail(dir, format!("is.npz: missing key '{key}'")))?;
-        let v: Vec<f32> = a
-            .to_f64()
-            .map_err(|e| fail(dir, format!("is.npz: {key}: {e}")))?
-            .into_iter()
-            .map(|x| x as f32)
-            .collect();
         if a.ndim() != 2 || a.shape[1] != width {
             return Err(fail(
                 dir,
@@ -211,15 +206,23 @@ pub fn load(
                 ),
             ));
         }
-        Ok(v)
+        match a.data {
+            ArrayData::F32(v) => Ok(v),
+            _ => Ok(a
+                .to_f64()
+                .map_err(|e| fail(dir, format!("is.npz: {key}: {e}")))?
+                .into_iter()
+                .map(|x| x as f32)
+                .collect()),
+        }
     };
-    let split = |p: &str| -> Result<Transitions, CheckpointError> {
+    let mut split = |p: &str| -> Result<Transitions, CheckpointError> {
         let t = Transitions {
             obs_dim,
             act_dim,
-            states: get(&format!("{p}_states"), obs_dim)?,
-            actions: get(&format!("{p}_actions"), act_dim)?,
-            next_states: get(&format!("{p}_next_states"), obs_dim)?,
+            states: take(&format!("{p}_states"), obs_dim)?,
+            actions: take(&format!("{p}_actions"), act_dim)?,
+            next_states: take(&format!("{p}_next_states"), obs_dim)?,
         };
         if t.states.len() / obs_dim != t.len() || t.next_states.len() != t.states.len() {
             return Err(fail(
@@ -233,6 +236,27 @@ pub fn load(
         train: split("train")?,
         val: split("val")?,
     };
+    let (norm, progress) = read_normaliser_and_progress(dir, obs_dim)?;
+    Ok((data, norm, progress))
+}
+
+/// Loads only pi's weights from the checkpoint in `dir` (no optimizer state, no M, D or I_s:
+/// what evaluating a policy needs) and returns the normaliser and the counters.
+pub fn load_policy(
+    dir: &Path,
+    pi: &mut Model<f32>,
+    obs_dim: usize,
+) -> Result<(Normaliser, Progress), CheckpointError> {
+    checkpoint::load_into(pi.network_mut(), &dir.join("pi.safetensors"))
+        .map_err(|e| fail(dir, e))?;
+    read_normaliser_and_progress(dir, obs_dim)
+}
+
+/// `normaliser.npz` and `state.json` of the checkpoint in `dir`.
+fn read_normaliser_and_progress(
+    dir: &Path,
+    obs_dim: usize,
+) -> Result<(Normaliser, Progress), CheckpointError> {
     let n = read_npz(&dir.join("normaliser.npz")).map_err(|e| fail(dir, e))?;
     let vec = |k: &str| -> Result<Vec<f32>, CheckpointError> {
         let v = n
@@ -258,5 +282,5 @@ pub fn load(
     let text = std::fs::read_to_string(dir.join("state.json")).map_err(|e| fail(dir, e))?;
     let progress: Progress =
         serde_json::from_str(&text).map_err(|e| fail(dir, format!("state.json: {e}")))?;
-    Ok((data, norm, progress))
+    Ok((norm, progress))
 }

@@ -427,6 +427,21 @@ fn loss_of(l: CfgLoss) -> Loss {
 /// Parameters at least this large keep D's Adam moments in a file (16M elements = 64 MB each).
 const D_FILE_STATE_MIN: usize = 1 << 24;
 
+/// The policy pi of a run's configuration, freshly initialised (what [`build_nets`] builds for
+/// pi, alone: evaluating a checkpoint needs nothing else).
+pub fn build_policy(cfg: &Config, d: usize, a: usize) -> Result<Model<f32>, TrainError> {
+    let mut pi_train = TrainConfig::new(loss_of(cfg.pi.loss), cfg.pi.lr);
+    pi_train.loss_scale = cfg.pi.loss_scale;
+    pi_train.micro_batch = (cfg.pi.micro_batch > 0).then_some(cfg.pi.micro_batch);
+    if cfg.pi.grad_clamp > 0.0 {
+        pi_train.adam = AdamConfig::new(cfg.pi.lr).with_grad_clamp(cfg.pi.grad_clamp);
+    }
+    let pi_net = NetConfig::policy(d, a)
+        .with_hidden(cfg.pi.hidden)
+        .with_seed(cfg.seed.wrapping_mul(3) + 2);
+    Ok(Model::new(pi_net, pi_train)?)
+}
+
 /// Builds M, pi and D for a configuration (seeded from `cfg.seed`).
 pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Nets, TrainError> {
     let uses_m = cfg.method != Method::Bc;
@@ -441,16 +456,7 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
     } else {
         None
     };
-    let mut pi_train = TrainConfig::new(loss_of(cfg.pi.loss), cfg.pi.lr);
-    pi_train.loss_scale = cfg.pi.loss_scale;
-    pi_train.micro_batch = (cfg.pi.micro_batch > 0).then_some(cfg.pi.micro_batch);
-    if cfg.pi.grad_clamp > 0.0 {
-        pi_train.adam = AdamConfig::new(cfg.pi.lr).with_grad_clamp(cfg.pi.grad_clamp);
-    }
-    let pi_net = NetConfig::policy(d, a)
-        .with_hidden(cfg.pi.hidden)
-        .with_seed(cfg.seed.wrapping_mul(3) + 2);
-    let pi = Model::new(pi_net, pi_train)?;
+    let pi = build_policy(cfg, d, a)?;
     let dnet = if uses_d {
         let mut net = match cfg.d.arch {
             DiscriminatorArch::Table1 => NetConfig::discriminator(sig_len),
