@@ -14,7 +14,6 @@ Two ceilings come from the same `cilo bench envs` run:
     mujoco only = env steps / seconds spent inside libmujoco's calls (mj_step, mj_rnePostConstraint,
                   reset) in cilo's single-env loop. No binding of the same libmujoco steps one env
                   faster, so bound = mujoco only / Gymnasium is the largest `single` ratio there is.
-                  (Gymnasium's own calls into the same library take longer than cilo's.)
     independent = T single envs on T threads with no coordination; indep = that / cilo single is
                   what the cores give, the ceiling of `vec`.
 """
