@@ -57,6 +57,20 @@ def time_train(model, x, y, crit, scale, clamp, reps):
     return median(ts)
 
 
+def time_infer(model, x, inner, reps):
+    """Median ms of one eval-mode forward pass of `x`, over reps x 10 timings of `inner` calls."""
+    with torch.no_grad():
+        for _ in range(50):
+            model(x)
+        ts = []
+        for _ in range(reps * 10):
+            t0 = time.perf_counter()
+            for _ in range(inner):
+                model(x)
+            ts.append((time.perf_counter() - t0) * 1e3 / inner)
+    return median(ts)
+
+
 def torch_cases(args):
     torch.manual_seed(0)
     out = {}
@@ -69,33 +83,13 @@ def torch_cases(args):
     out["pi_train_b1024"] = time_train(pi, xs, torch.randn(b, ad), nn.L1Loss(), 100.0, True, args.reps)
     pi.eval()
     for name, rows, inner in (("pi_infer_b1", 1, 100), ("pi_infer_b50", 50, 10)):
-        x = xs[:rows]
-        with torch.no_grad():
-            for _ in range(50):
-                pi(x)
-            ts = []
-            for _ in range(args.reps * 10):
-                t0 = time.perf_counter()
-                for _ in range(inner):
-                    pi(x)
-                ts.append((time.perf_counter() - t0) * 1e3 / inner)
-        out[name] = median(ts)
+        out[name] = time_infer(pi, xs[:rows], inner, args.reps)
     # PyTorch's own int8 path for CPU inference, the peer of cilo's `int8` predictor: dynamic
     # quantisation of every Linear (int8 weights, activations quantised on each call).
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         q = torch.ao.quantization.quantize_dynamic(pi, {nn.Linear}, dtype=torch.qint8)
-        x = xs[:1]
-        with torch.no_grad():
-            for _ in range(50):
-                q(x)
-            ts = []
-            for _ in range(args.reps * 10):
-                t0 = time.perf_counter()
-                for _ in range(100):
-                    q(x)
-                ts.append((time.perf_counter() - t0) * 1e3 / 100)
-        out["pi_infer_b1_torch_dynamic_int8"] = median(ts)
+        out["pi_infer_b1_torch_dynamic_int8"] = time_infer(q, xs[:1], 100, args.reps)
     del pi
     if not args.skip_d:
         d = Discriminator(D_INPUT, 2, 512, False, 0.5)
