@@ -183,6 +183,13 @@ pub struct PolicyConfig {
     /// What pi is trained towards (`labels`; `uniform-random` is a broken variant for checks).
     #[serde(default)]
     pub targets: PolicyTargets,
+    /// An option beyond the paper: the weight an average of pi's weights over iterations keeps
+    /// at each iteration (`avg = average * avg + (1 - average) * pi` after pi's pass). The
+    /// average is the policy that acts: in the rollouts, in the checkpoints' `pi.safetensors`
+    /// and so in `cilo eval`. Training continues from pi's own weights. 0 (the default, the
+    /// paper): no average, pi acts.
+    #[serde(default)]
+    pub average: f64,
 }
 
 /// Settings of the discriminator.
@@ -394,6 +401,7 @@ impl Config {
                 1.0,
             ),
             ("admission.fraction", self.admission.fraction, 0.0, 1.0),
+            ("pi.average", self.pi.average, 0.0, 0.999),
         ] {
             if !(lo..=hi).contains(&v) {
                 return fail(format!("{name} must be in [{lo}, {hi}], got {v}"));

@@ -68,14 +68,36 @@ fn data() -> (Dataset, Dataset) {
 #[test]
 fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
+    resumes_exactly(tmp.path(), small_config(4), &[]);
+}
+
+#[test]
+fn a_run_averaging_pi_resumes_exactly_and_acts_with_the_average() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.pi.average = 0.5;
+    let dir = resumes_exactly(tmp.path(), cfg, &["pi.train.safetensors"]);
+    // The acting policy (pi.safetensors) is the average, not the trained weights.
+    let ckpt = dir.join("checkpoints/last");
+    let acting = std::fs::read(ckpt.join("pi.safetensors")).unwrap();
+    let trained = std::fs::read(ckpt.join("pi.train.safetensors")).unwrap();
+    assert_ne!(acting, trained);
+    // And evaluation reads it.
+    let e = evaluate(&dir, "last", 2, 1).unwrap();
+    assert!(e.p_mean.is_finite());
+}
+
+/// Runs `cfg` in `tmp` straight through and interrupted after two iterations, then checks that
+/// both end with the same files; returns the interrupted run's directory.
+fn resumes_exactly(tmp: &Path, cfg: Config, extra_files: &[&str]) -> std::path::PathBuf {
     let (expert, random) = data();
-    let straight = tmp.path().join("straight");
-    let mut t = Trainer::create(small_config(4), &straight, &expert, &random, 1).unwrap();
+    let straight = tmp.join("straight");
+    let mut t = Trainer::create(cfg.clone(), &straight, &expert, &random, 1).unwrap();
     t.run(|_| {}).unwrap();
     drop(t);
 
-    let interrupted = tmp.path().join("interrupted");
-    let mut t = Trainer::create(small_config(4), &interrupted, &expert, &random, 1).unwrap();
+    let interrupted = tmp.join("interrupted");
+    let mut t = Trainer::create(cfg, &interrupted, &expert, &random, 1).unwrap();
     t.run_for(2, |_| {}).unwrap();
     drop(t); // as if killed after the second checkpoint
     let mut t = Trainer::resume(&interrupted, 1).unwrap();
@@ -83,13 +105,14 @@ fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
     t.run(|_| {}).unwrap();
     drop(t);
 
-    for file in [
+    let files = [
         "m.safetensors",
         "pi.safetensors",
         "d.safetensors",
         "is.npz",
         "pi.adam.safetensors",
-    ] {
+    ];
+    for file in files.iter().chain(extra_files) {
         let a = std::fs::read(straight.join("checkpoints/last").join(file)).unwrap();
         let b = std::fs::read(interrupted.join("checkpoints/last").join(file)).unwrap();
         assert!(
@@ -105,6 +128,7 @@ fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
     };
     assert_eq!(rows(&straight), 5);
     assert_eq!(rows(&interrupted), 5);
+    interrupted
 }
 
 #[test]

@@ -89,12 +89,21 @@ impl Trainer {
             &mut rng,
         )?;
         self.nets.pi.release_buffers();
+        // An option beyond the paper: a running average of pi's weights acts in its place.
+        if cfg.pi.average > 0.0 {
+            let trained = self.nets.pi.network();
+            match self.nets.pi_average.as_mut() {
+                Some(avg) => avg.blend_towards(trained, cfg.pi.average)?,
+                None => self.nets.pi_average = Some(trained.clone()),
+            }
+        }
         row.secs_pi = clock.elapsed().as_secs_f64();
 
-        // 4. Roll pi out deterministically for N episodes; their returns give AER and P.
+        // 4. Roll the policy out deterministically for N episodes; their returns give AER and P.
         let clock = Instant::now();
         let uses_d = self.nets.d.is_some();
-        let (pi, norm) = (&mut self.nets.pi, &self.norm);
+        let norm = &self.norm;
+        let pi = self.nets.acting_policy();
         let episodes = rollout(
             &mut self.venv,
             cfg.rollout_episodes,
@@ -118,7 +127,7 @@ impl Trainer {
         row.env_steps =
             self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
-        self.nets.pi.release_buffers();
+        self.nets.acting_policy().release_buffers();
 
         // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).
         let clock = Instant::now();

@@ -2,7 +2,9 @@
 //!
 //! A checkpoint is a directory: `m.safetensors`, `pi.safetensors`, `d.safetensors` (PyTorch's
 //! parameter names), `m.adam.safetensors` (and pi's, D's: Adam's step count and moments),
-//! `is.npz` (the agent transitions `I_s`), `normaliser.npz` and `state.json`. It is written to a
+//! `is.npz` (the agent transitions `I_s`), `normaliser.npz` and `state.json`. With an average
+//! of pi's weights (`pi.average`), `pi.safetensors` holds the average (the policy that acts) and
+//! `pi.train.safetensors` the weights pi's training continues from. It is written to a
 //! temporary directory, then renamed into place, so a kill at any moment leaves either the old
 //! checkpoint or the new one.
 
@@ -12,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::transitions::{Normaliser, Transitions};
 use crate::io::{read_npz, write_npz, write_npz_views, ArrayData, NpyArray, NpyView};
-use crate::nn::{checkpoint, Model};
+use crate::nn::{checkpoint, Model, Network};
 
 /// The three networks.
 pub struct Nets {
@@ -20,8 +22,22 @@ pub struct Nets {
     pub m: Option<Model<f32>>,
     /// Policy.
     pub pi: Model<f32>,
+    /// The running average of pi's weights over iterations, when `pi.average` asks for one
+    /// (after the first iteration): then it, not `pi`, is the policy that acts.
+    pub pi_average: Option<Network<f32>>,
     /// Discriminator (absent for methods without one).
     pub d: Option<Model<f32>>,
+}
+
+impl Nets {
+    /// The policy that acts (rolls out, is checkpointed as `pi.safetensors`, is evaluated): the
+    /// average of pi's weights if there is one, pi itself otherwise.
+    pub fn acting_policy(&mut self) -> &mut Network<f32> {
+        match self.pi_average.as_mut() {
+            Some(avg) => avg,
+            None => self.pi.network_mut(),
+        }
+    }
 }
 
 /// Counters of a run.
@@ -64,6 +80,9 @@ fn fail(dir: &Path, message: impl std::fmt::Display) -> CheckpointError {
     }
 }
 
+/// The weights pi's training continues from, when `pi.safetensors` holds their average.
+const PI_TRAIN: &str = "pi.train.safetensors";
+
 /// Writes a checkpoint to `dir` (replacing any there) atomically.
 pub fn save(
     dir: &Path,
@@ -88,7 +107,15 @@ pub fn save(
     ];
     for (key, model) in models {
         if let Some(model) = model {
-            checkpoint::save(model.network(), &tmp.join(format!("{key}.safetensors")))
+            let weights = match (key, nets.pi_average.as_ref()) {
+                ("pi", Some(avg)) => {
+                    checkpoint::save(model.network(), &tmp.join(PI_TRAIN))
+                        .map_err(|e| fail(&tmp, e))?;
+                    avg
+                }
+                _ => model.network(),
+            };
+            checkpoint::save(weights, &tmp.join(format!("{key}.safetensors")))
                 .map_err(|e| fail(&tmp, e))?;
             checkpoint::save_optimizer(
                 model.optimizer(),
@@ -180,10 +207,20 @@ pub fn load(
         ("pi", Some(&mut nets.pi)),
         ("d", nets.d.as_mut()),
     ];
+    let averaged = dir.join(PI_TRAIN).exists();
+    let mut pi_average = None;
     for (key, model) in models {
         if let Some(model) = model {
-            checkpoint::load_into(model.network_mut(), &dir.join(format!("{key}.safetensors")))
-                .map_err(|e| fail(dir, e))?;
+            let file = dir.join(format!("{key}.safetensors"));
+            if key == "pi" && averaged {
+                let mut avg = model.network().clone();
+                checkpoint::load_into(&mut avg, &file).map_err(|e| fail(dir, e))?;
+                pi_average = Some(avg);
+                checkpoint::load_into(model.network_mut(), &dir.join(PI_TRAIN))
+                    .map_err(|e| fail(dir, e))?;
+            } else {
+                checkpoint::load_into(model.network_mut(), &file).map_err(|e| fail(dir, e))?;
+            }
             checkpoint::load_optimizer(
                 model.optimizer_mut(),
                 &dir.join(format!("{key}.adam.safetensors")),
@@ -191,6 +228,7 @@ pub fn load(
             .map_err(|e| fail(dir, e))?;
         }
     }
+    nets.pi_average = pi_average;
     let mut arrays = read_npz(&dir.join("is.npz")).map_err(|e| fail(dir, e))?;
     // Moved out of the file's arrays, not copied: I_s is the largest thing a run holds.
     let mut take = |key: &str, width: usize| -> Result<Vec<f32>, CheckpointError> {

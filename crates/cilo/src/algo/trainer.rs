@@ -475,7 +475,12 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
     } else {
         None
     };
-    Ok(Nets { m, pi, d: dnet })
+    Ok(Nets {
+        m,
+        pi,
+        pi_average: None,
+        d: dnet,
+    })
 }
 
 fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {

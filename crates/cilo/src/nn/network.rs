@@ -226,6 +226,39 @@ impl<T: Float> Network<T> {
         &mut self.params
     }
 
+    /// Moves every parameter towards `other`'s: `self = keep * self + (1 - keep) * other`, element
+    /// by element (a running, Polyak-style average of weights). `other` must have the same
+    /// parameters (names and shapes); `keep` must be in `[0, 1]`.
+    pub fn blend_towards(&mut self, other: &Network<T>, keep: f64) -> Result<()> {
+        if !(0.0..=1.0).contains(&keep) {
+            return Err(NnError::Config(format!(
+                "the weight kept by an average must be in [0, 1], got {keep}"
+            )));
+        }
+        if self.params.len() != other.params.len() {
+            return Err(NnError::Config(format!(
+                "cannot average networks of {} and {} parameters",
+                self.params.len(),
+                other.params.len()
+            )));
+        }
+        for (a, b) in self.params.iter().zip(&other.params) {
+            if a.name != b.name || a.shape != b.shape {
+                return Err(NnError::Config(format!(
+                    "cannot average parameter {} {:?} with {} {:?}",
+                    a.name, a.shape, b.name, b.shape
+                )));
+            }
+        }
+        let (k, r) = (T::from_f64(keep), T::from_f64(1.0 - keep));
+        for (a, b) in self.params_mut().iter_mut().zip(&other.params) {
+            for (x, &y) in a.value.iter_mut().zip(&b.value) {
+                *x = k * *x + r * y;
+            }
+        }
+        Ok(())
+    }
+
     /// Total number of parameter elements.
     pub fn num_params(&self) -> usize {
         self.params.iter().map(|p| p.len()).sum()
