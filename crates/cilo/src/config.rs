@@ -154,6 +154,12 @@ pub struct NetConfig {
     /// bounds the activation memory; 0 runs the whole batch at once.
     #[serde(default)]
     pub micro_batch: usize,
+    /// An option beyond the paper: at most this many mini-batches (Adam steps) per iteration,
+    /// the first ones of the pass's shuffled order, so a uniform sample of the data without
+    /// replacement. It keeps the iteration's cost flat while `I_s` grows, without dropping any
+    /// of `I_s`. 0 (the default, the paper): one whole pass.
+    #[serde(default)]
+    pub max_steps: usize,
 }
 
 /// Settings of the policy's training pass.

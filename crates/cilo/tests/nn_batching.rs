@@ -121,6 +121,40 @@ fn a_batch_source_gives_the_pass_over_the_matrix_it_describes() {
 }
 
 #[test]
+fn a_bounded_pass_takes_the_first_steps_of_the_shuffled_pass() {
+    let x = data(50, 8, 5);
+    let y = data(50, 2, 6);
+    let source = Reversed { x: &x, y: &y };
+    // The whole pass: 4 mini-batches of 16, 16, 16 and 2 rows.
+    let mut whole = model(Loss::Mse, None);
+    whole
+        .train_steps_from(&source, 16, None, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    assert_eq!(whole.optimizer().steps(), 4);
+    // Bounded to 2: the same first two mini-batches as the pass, stepped one at a time.
+    let mut bounded = model(Loss::Mse, None);
+    bounded
+        .train_steps_from(&source, 16, Some(2), &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    assert_eq!(bounded.optimizer().steps(), 2);
+    let mut by_hand = model(Loss::Mse, None);
+    let order = cilo::nn::shuffled_batches(50, 16, &mut ChaCha8Rng::seed_from_u64(9));
+    for batch in &order[..2] {
+        let (mut bx, mut by, mut bc) = (Vec::new(), Vec::new(), Vec::new());
+        source.gather(batch, &mut bx, &mut by, &mut bc);
+        by_hand.train_step(&bx, &by[..]).unwrap();
+    }
+    assert_eq!(params(&bounded), params(&by_hand));
+    assert_ne!(params(&bounded), params(&whole));
+    // A bound beyond the pass is the pass.
+    let mut loose = model(Loss::Mse, None);
+    loose
+        .train_steps_from(&source, 16, Some(100), &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    assert_eq!(params(&loose), params(&whole));
+}
+
+#[test]
 fn released_buffers_are_rebuilt_and_change_no_result() {
     let x = data(64, 8, 7);
     let y = data(64, 2, 8);

@@ -47,8 +47,15 @@ impl Trainer {
         if let Some(m) = self.nets.m.as_mut() {
             let mut rng = rng_for(seed, it, RNG_M);
             let train = [&self.pool.train, &self.agent.train];
-            row.m_train_loss =
-                steps::train_inverse_model(m, &train, &self.norm, cfg.m.batch, &mut rng)?;
+            let max_steps = (cfg.m.max_steps > 0).then_some(cfg.m.max_steps);
+            row.m_train_loss = steps::train_inverse_model(
+                m,
+                &train,
+                &self.norm,
+                cfg.m.batch,
+                max_steps,
+                &mut rng,
+            )?;
             m.release_buffers();
             let val = [&self.pool.val, &self.agent.val];
             let (per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;

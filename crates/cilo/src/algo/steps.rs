@@ -12,18 +12,19 @@ use crate::nn::{BatchSource, Model, NnError};
 /// Rows per inference call when M sweeps a data set (bounds its buffers).
 const PREDICT_ROWS: usize = 1024;
 
-/// Step 1: one pass of M over the concatenation of `parts` (I_pre.train, then I_s.train);
-/// returns its mean loss. Mini-batches are assembled row by row, so the pass costs no copy of
+/// Step 1: one pass of M over the concatenation of `parts` (I_pre.train, then I_s.train), or
+/// its first `max_steps` mini-batches; returns its mean loss. Mini-batches are assembled row by row, so the pass costs no copy of
 /// the (ever-growing) data.
 pub fn train_inverse_model(
     m: &mut Model<f32>,
     parts: &[&Transitions],
     norm: &Normaliser,
     batch: usize,
+    max_steps: Option<usize>,
     rng: &mut ChaCha8Rng,
 ) -> Result<f64, NnError> {
     let source = PairRows { parts, norm };
-    m.train_epoch_from(&source, batch, rng)
+    m.train_steps_from(&source, batch, max_steps, rng)
 }
 
 /// M's training rows `([norm(s), norm(s')], a)` over several transition sets in order.

@@ -290,13 +290,28 @@ impl<T: Float> Model<T> {
         batch_size: usize,
         rng: &mut impl Rng,
     ) -> Result<f64> {
+        self.train_steps_from(source, batch_size, None, rng)
+    }
+
+    /// [`Model::train_epoch_from`] stopped after the first `max_steps` mini-batches of the
+    /// shuffled pass (all of them when `None`): a uniform sample of the rows without replacement.
+    /// Returns the mean loss over the steps taken.
+    pub fn train_steps_from(
+        &mut self,
+        source: &impl BatchSource<T>,
+        batch_size: usize,
+        max_steps: Option<usize>,
+        rng: &mut impl Rng,
+    ) -> Result<f64> {
         if batch_size == 0 {
             return Err(NnError::Config("batch_size must be positive".into()));
         }
         let classes = source.classes();
         let mut total = 0.0;
         let mut n = 0usize;
-        for batch in shuffled_batches(source.rows(), batch_size, rng) {
+        let batches = shuffled_batches(source.rows(), batch_size, rng);
+        let steps = max_steps.unwrap_or(usize::MAX);
+        for batch in batches.into_iter().take(steps) {
             let (mut bx, mut by, mut bc) = (
                 std::mem::take(&mut self.bx),
                 std::mem::take(&mut self.by),
