@@ -130,6 +130,7 @@ pub fn reproduce(
                 let label = format!("{task} {method} seed {seed}");
                 let started = Instant::now();
                 let mut trainer = if dir.join(files::CONFIG).exists() {
+                    check_same_config(&dir, &cfg)?;
                     Trainer::resume(&dir, plan.threads)?
                 } else {
                     // Read per run: the trainer keeps its own copies, so these go at once.
@@ -200,6 +201,58 @@ pub fn reproduce(
         }
     }
     Ok(rows)
+}
+
+/// Refuses to resume a run whose stored configuration differs from `asked` (e.g. another
+/// `--iterations`): its results would be reported under settings it never ran with.
+fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
+    let path = dir.join(files::CONFIG);
+    let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
+    let stored = Config::from_toml(&text, &path.display().to_string())?;
+    if stored == *asked {
+        return Ok(());
+    }
+    let lines = |c: &Config| -> Vec<String> {
+        flatten(&toml::Value::Table(
+            toml::from_str(&c.to_toml()).expect("a Config's TOML parses"),
+        ))
+    };
+    let (a, b) = (lines(&stored), lines(asked));
+    let only = |x: &[String], y: &[String]| -> String {
+        let v: Vec<&str> = x
+            .iter()
+            .filter(|l| !y.contains(l))
+            .map(String::as_str)
+            .collect();
+        v.join(", ")
+    };
+    Err(TrainError::ConfigMismatch {
+        dir: dir.display().to_string(),
+        stored: only(&a, &b),
+        asked: only(&b, &a),
+    })
+}
+
+/// `key = value` lines of a TOML table, nested keys dotted (`m.lr = 0.005`).
+fn flatten(value: &toml::Value) -> Vec<String> {
+    fn walk(prefix: &str, value: &toml::Value, out: &mut Vec<String>) {
+        match value {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, v, out);
+                }
+            }
+            other => out.push(format!("{prefix} = {other}")),
+        }
+    }
+    let mut out = Vec::new();
+    walk("", value, &mut out);
+    out
 }
 
 fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), TrainError> {

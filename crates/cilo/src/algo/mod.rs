@@ -21,6 +21,16 @@ pub enum TrainError {
     /// The run directory is already in use.
     #[error("{0} already exists and is not empty; use --resume to continue that run, or pick another --out")]
     RunExists(String),
+    /// An existing run directory was configured differently from what is asked of it now.
+    #[error("{dir}: this run was configured with {stored}, but {asked} is asked now; use another --out (or the run's own settings) to keep runs and their table consistent")]
+    ConfigMismatch {
+        /// The run directory.
+        dir: String,
+        /// The stored settings that differ (`key = value`, comma-separated).
+        stored: String,
+        /// The asked settings that differ.
+        asked: String,
+    },
     /// A file of the run could not be read or written.
     #[error("{path}: {message}")]
     File {
