@@ -48,8 +48,7 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
 
     // Another iteration count on the same directory: refused, naming both settings.
     let e = reproduce(&plan(expert, 2), &out, |_| {}, |_, _| {})
-        .err()
-        .expect("a changed plan must be refused");
+        .expect_err("a changed plan must be refused");
     let msg = e.to_string();
     assert!(
         msg.contains("iterations = 1") && msg.contains("iterations = 2") && msg.contains("seed0"),
