@@ -197,7 +197,7 @@ pub fn reproduce(
                 })
                 .collect();
             curves.push((task.clone(), method.clone(), mean_curve));
-            write_results(out, &rows, &curves)?;
+            write_results(out, plan, &rows, &curves)?;
         }
     }
     Ok(rows)
@@ -255,7 +255,12 @@ fn flatten(value: &toml::Value) -> Vec<String> {
     out
 }
 
-fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), TrainError> {
+fn write_results(
+    out: &Path,
+    plan: &Plan,
+    rows: &[ResultRow],
+    curves: &Curves,
+) -> Result<(), TrainError> {
     let mb = |v: f64| {
         if v.is_finite() {
             format!("{v:.0} MB")
@@ -267,7 +272,20 @@ fn write_results(out: &Path, rows: &[ResultRow], curves: &Curves) -> Result<(), 
     let mut csv = String::from(
         "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
     );
-    let mut md = String::from(
+    let settings = if plan.overrides.is_empty() {
+        "none".to_string()
+    } else {
+        plan.overrides
+            .iter()
+            .map(|o| format!("`{o}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut md = format!(
+        "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
+        plan.preset
+    );
+    md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {

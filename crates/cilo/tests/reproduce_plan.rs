@@ -39,7 +39,12 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
     let rows = reproduce(&plan(expert.clone(), 1), &out, |_| {}, |_, _| {}).unwrap();
     assert_eq!(rows.len(), 1);
     assert_eq!(rows[0].iterations, 1);
-    assert!(out.join("results.md").exists());
+    // The table says which settings it was made with.
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("Preset `paper`") && md.contains("`pi.repeat=1`"),
+        "{md}"
+    );
 
     // The same plan again: nothing is trained (no new iteration is reported).
     let mut trained = 0;
