@@ -357,6 +357,30 @@ impl Config {
         toml::to_string_pretty(self).expect("a Config always serialises")
     }
 
+    /// Every setting as a `key = value` line, nested keys dotted (`m.lr = 0.005`): what two
+    /// configurations differ in is the lines one has and the other does not.
+    pub fn settings(&self) -> Vec<String> {
+        fn walk(prefix: &str, value: &Value, out: &mut Vec<String>) {
+            match value {
+                Value::Table(t) => {
+                    for (k, v) in t {
+                        let key = if prefix.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{prefix}.{k}")
+                        };
+                        walk(&key, v, out);
+                    }
+                }
+                other => out.push(format!("{prefix} = {other}")),
+            }
+        }
+        let value = Value::try_from(self).expect("a Config always serialises");
+        let mut out = Vec::new();
+        walk("", &value, &mut out);
+        out
+    }
+
     /// Checks the ranges that the types do not.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let fail = |message: String| {

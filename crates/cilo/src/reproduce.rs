@@ -212,12 +212,7 @@ fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
     if stored == *asked {
         return Ok(());
     }
-    let lines = |c: &Config| -> Vec<String> {
-        flatten(&toml::Value::Table(
-            toml::from_str(&c.to_toml()).expect("a Config's TOML parses"),
-        ))
-    };
-    let (a, b) = (lines(&stored), lines(asked));
+    let (a, b) = (stored.settings(), asked.settings());
     let only = |x: &[String], y: &[String]| -> String {
         let v: Vec<&str> = x
             .iter()
@@ -231,28 +226,6 @@ fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
         stored: only(&a, &b),
         asked: only(&b, &a),
     })
-}
-
-/// `key = value` lines of a TOML table, nested keys dotted (`m.lr = 0.005`).
-fn flatten(value: &toml::Value) -> Vec<String> {
-    fn walk(prefix: &str, value: &toml::Value, out: &mut Vec<String>) {
-        match value {
-            toml::Value::Table(t) => {
-                for (k, v) in t {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    walk(&key, v, out);
-                }
-            }
-            other => out.push(format!("{prefix} = {other}")),
-        }
-    }
-    let mut out = Vec::new();
-    walk("", value, &mut out);
-    out
 }
 
 fn write_results(

@@ -13,8 +13,8 @@ use crate::nn::{BatchSource, Model, NnError};
 const PREDICT_ROWS: usize = 1024;
 
 /// Step 1: one pass of M over the concatenation of `parts` (I_pre.train, then I_s.train), or
-/// its first `max_steps` mini-batches; returns its mean loss. Mini-batches are assembled row by row, so the pass costs no copy of
-/// the (ever-growing) data.
+/// its first `max_steps` mini-batches; returns its mean loss. Mini-batches are assembled row by
+/// row, so the pass costs no copy of the (ever-growing) data.
 pub fn train_inverse_model(
     m: &mut Model<f32>,
     parts: &[&Transitions],
