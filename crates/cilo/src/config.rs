@@ -381,6 +381,55 @@ impl Config {
         out
     }
 
+    /// This configuration with `key=value` overrides merged over it, as [`Config::resolve`]
+    /// merges them, and validated.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Config, ConfigError> {
+        let Value::Table(mut table) = Value::try_from(self).expect("a Config always serialises")
+        else {
+            unreachable!("a Config serialises to a table")
+        };
+        for item in overrides {
+            apply_override(&mut table, item)?;
+        }
+        let config: Config = Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid {
+                source_name: format!("the overrides {}", overrides.join(" ")),
+                message: e.message().to_string(),
+            })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The settings `other` has other values for, in the order of [`Config::settings`]: each as
+    /// (dotted key, this value, other's value).
+    pub fn changes_to(&self, other: &Config) -> Vec<(String, String, String)> {
+        let split = |line: &String| {
+            let (k, v) = line
+                .split_once(" = ")
+                .expect("settings are `key = value` lines");
+            (k.to_string(), v.to_string())
+        };
+        let before: Vec<(String, String)> = self.settings().iter().map(split).collect();
+        let after: Vec<(String, String)> = other.settings().iter().map(split).collect();
+        let find = |list: &[(String, String)], key: &str| {
+            list.iter()
+                .find(|(k, _)| k == key)
+                .map_or_else(|| "-".to_string(), |(_, v)| v.clone())
+        };
+        let mut keys: Vec<&String> = before.iter().map(|(k, _)| k).collect();
+        keys.extend(
+            after
+                .iter()
+                .map(|(k, _)| k)
+                .filter(|k| !before.iter().any(|(b, _)| b == *k)),
+        );
+        keys.into_iter()
+            .map(|k| (k.clone(), find(&before, k), find(&after, k)))
+            .filter(|(_, a, b)| a != b)
+            .collect()
+    }
+
     /// Checks the ranges that the types do not.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let fail = |message: String| {
@@ -579,5 +628,28 @@ mod tests {
         assert!(e.to_string().contains("m.lr"), "{e}");
         let e = Config::resolve("paper", "Hopper-v5", None, &["nokey".into()]).unwrap_err();
         assert!(e.to_string().contains("KEY=VALUE"), "{e}");
+    }
+
+    #[test]
+    fn overrides_over_a_resolved_config_and_what_changed() {
+        let c = Config::resolve("paper", "Swimmer-v5", None, &[]).unwrap();
+        let d = c
+            .with_overrides(&[
+                "iterations=40".into(),
+                "admission.rule=\"top-fraction\"".into(),
+            ])
+            .unwrap();
+        assert_eq!(d.iterations, 40);
+        assert_eq!(d.admission.rule, AdmissionRule::TopFraction);
+        let changes = c.changes_to(&d);
+        let keys: Vec<&str> = changes.iter().map(|(k, _, _)| k.as_str()).collect();
+        assert_eq!(keys, ["admission.rule", "iterations"]);
+        assert_eq!(changes[0].1, "\"fooled\"");
+        assert_eq!(changes[0].2, "\"top-fraction\"");
+        assert!(c.changes_to(&c).is_empty());
+        let e = c.with_overrides(&["admission.rul=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("rul"), "{e}");
+        let e = c.with_overrides(&["iterations=-3".into()]).unwrap_err();
+        assert!(e.to_string().contains("iterations"), "{e}");
     }
 }

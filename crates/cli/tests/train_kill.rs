@@ -1,5 +1,6 @@
 //! `cilo train` killed with SIGKILL mid-run, then `--resume`d, ends where an uninterrupted run
-//! ends: the same checkpoint files, byte for byte, and the same metrics rows.
+//! ends: the same checkpoint files, byte for byte, and the same metrics rows. And a resumed run
+//! can be extended (`--iterations`) and change how it continues (`--set`), not what it is.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -26,10 +27,14 @@ const SMALL: &[&str] = &[
 ];
 
 fn train(expert: &Path, out: &Path) -> Command {
+    train_for(expert, out, ITERATIONS)
+}
+
+fn train_for(expert: &Path, out: &Path, iterations: usize) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_cilo"));
     c.args(["train", "--env", "InvertedPendulum-v5", "--expert"])
         .arg(expert)
-        .args(["--iterations", &ITERATIONS.to_string()])
+        .args(["--iterations", &iterations.to_string()])
         .args(["--seed", "3", "--threads", "1", "--json", "--out"])
         .arg(out);
     for s in SMALL {
@@ -68,7 +73,7 @@ fn a_run_killed_mid_way_and_resumed_is_the_uninterrupted_run() {
         let killed = tmp.path().join(format!("killed-at-{at}"));
         kill_after(&expert, &killed, at);
         resume(&killed);
-        same_run(&straight, &killed);
+        same_run(&straight, &killed, ITERATIONS);
     }
 }
 
@@ -104,7 +109,7 @@ fn resume(dir: &Path) {
     );
 }
 
-fn same_run(straight: &Path, killed: &Path) {
+fn same_run(straight: &Path, killed: &Path, iterations: usize) {
     for file in [
         "m.safetensors",
         "m.adam.safetensors",
@@ -130,5 +135,94 @@ fn same_run(straight: &Path, killed: &Path) {
             .collect()
     };
     assert_eq!(figures(straight), figures(killed));
-    assert_eq!(metrics_rows(killed), ITERATIONS);
+    assert_eq!(metrics_rows(killed), iterations);
+}
+
+/// `cilo train --resume DIR` with more arguments; its stderr if it succeeded, or the error.
+fn resume_with(dir: &Path, more: &[&str]) -> Result<String, String> {
+    let out = Command::new(env!("CARGO_BIN_EXE_cilo"))
+        .args(["train", "--threads", "1", "--json", "--resume"])
+        .arg(dir)
+        .args(more)
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    if out.status.success() {
+        Ok(stderr)
+    } else {
+        Err(stderr)
+    }
+}
+
+#[test]
+fn a_resumed_run_can_be_extended_and_change_how_it_continues_but_not_what_it_is() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = tmp.path().join("expert.npz");
+    demo_expert(0)
+        .unwrap()
+        .write(&expert, Layout::Experts)
+        .unwrap();
+    let ok = |mut c: Command| {
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+
+    // Two iterations extended to three are the three-iteration run (neither has a greedy tail).
+    let straight = tmp.path().join("three");
+    ok(train_for(&expert, &straight, 3));
+    let extended = tmp.path().join("two");
+    ok(train_for(&expert, &extended, 2));
+    let said = resume_with(&extended, &["--iterations", "3"]).unwrap();
+    assert!(said.contains("iterations = 2 -> 3"), "{said}");
+    same_run(&straight, &extended, 3);
+
+    // Refused, and the run left as it was: what fixes the run, fewer iterations than done,
+    // and the arguments of a new run.
+    let config = || std::fs::read_to_string(extended.join("config.toml")).unwrap();
+    let changes = || std::fs::read_to_string(extended.join("config-changes.log")).unwrap();
+    let before = (config(), changes());
+    assert_eq!(before.1, "from iteration 2: iterations = 2 -> 3\n");
+    let e = resume_with(&extended, &["--set", "seed=5"]).unwrap_err();
+    assert!(e.contains("`seed` cannot change"), "{e}");
+    let e = resume_with(&extended, &["--set", "m.hidden=64"]).unwrap_err();
+    assert!(e.contains("`m.hidden`"), "{e}");
+    let e = resume_with(&extended, &["--iterations", "2"]).unwrap_err();
+    assert!(e.contains("has done 3 iterations"), "{e}");
+    let e = resume_with(&extended, &["--set", "admission.rul=1"]).unwrap_err();
+    assert!(e.contains("rul"), "{e}");
+    let e = resume_with(&extended, &["--env", "Hopper-v5"]).unwrap_err();
+    assert!(e.contains("--env"), "{e}");
+    assert_eq!((config(), changes()), before);
+
+    // Another admission rule from iteration 3 on: logged, stored, and in effect (top-fraction
+    // admits round(6 x 0.2) = 1 of the 6 episodes, where all-then-fooled admitted all 6).
+    resume_with(
+        &extended,
+        &[
+            "--iterations",
+            "4",
+            "--set",
+            "admission.rule=\"top-fraction\"",
+        ],
+    )
+    .unwrap();
+    assert_eq!(
+        changes(),
+        "from iteration 2: iterations = 2 -> 3\n\
+         from iteration 3: admission.rule = \"all-then-fooled\" -> \"top-fraction\"\n\
+         from iteration 3: iterations = 3 -> 4\n"
+    );
+    assert!(config().contains("rule = \"top-fraction\""));
+    let admitted: Vec<String> = std::fs::read_to_string(extended.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(12).unwrap().to_string())
+        .collect();
+    assert_eq!(admitted, ["6", "6", "6", "1"]);
 }

@@ -11,7 +11,7 @@ pub mod trainer;
 pub mod transitions;
 
 pub use eval::{evaluate, evaluate_at, Evaluation};
-pub use trainer::{rng_for, References, Trainer};
+pub use trainer::{amend_run, rng_for, References, Trainer, FIXED_ON_RESUME};
 
 use std::path::Path;
 
@@ -30,6 +30,28 @@ pub enum TrainError {
         stored: String,
         /// The asked settings that differ.
         asked: String,
+    },
+    /// A resumed run was asked to change a setting it must keep.
+    #[error("{dir}: `{key}` cannot change when a run is resumed (it is {stored}, {asked} was asked): it fixes the run's data, its networks or what it is; start a new run instead")]
+    FixedOnResume {
+        /// The run directory.
+        dir: String,
+        /// The dotted key.
+        key: String,
+        /// Its stored value.
+        stored: String,
+        /// The asked value.
+        asked: String,
+    },
+    /// A resumed run was asked for fewer iterations than it has done.
+    #[error("{dir}: the run has done {done} iterations, so it cannot be set to {asked}")]
+    IterationsDone {
+        /// The run directory.
+        dir: String,
+        /// The asked iteration count.
+        asked: usize,
+        /// Iterations done.
+        done: usize,
     },
     /// A file of the run could not be read or written.
     #[error("{path}: {message}")]

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use cilo::algo::Trainer;
+use cilo::algo::{amend_run, Trainer};
 use cilo::config::Config;
 use cilo::data::Dataset;
 
@@ -11,31 +11,32 @@ use cilo::data::Dataset;
 #[derive(clap::Args)]
 pub struct Args {
     /// Environment id, e.g. `Hopper-v5` (the preset's table for it supplies the options).
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
     env: Option<String>,
     /// Expert data (.npz, either layout); only its states reach CILO.
-    #[arg(long, required_unless_present = "resume")]
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
     expert: Option<PathBuf>,
     /// Random pool I_pre (.npz); collected by the run when left out.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     random: Option<PathBuf>,
     /// Preset: `paper` or `scripts`.
-    #[arg(long, default_value = "paper")]
+    #[arg(long, default_value = "paper", conflicts_with = "resume")]
     preset: String,
     /// A TOML file merged over the preset.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     config: Option<PathBuf>,
-    /// `key=value` overrides merged last, e.g. `--set m.lr=5e-4` (repeatable).
+    /// `key=value` overrides merged last, e.g. `--set m.lr=5e-4` (repeatable). With `--resume`:
+    /// settings changed from the run's next iteration on (logged in its `config-changes.log`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Learner: cilo, bc, bco, cilo-no-d, cilo-greedy.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     method: Option<String>,
-    /// Iterations (overrides the preset).
+    /// Iterations (overrides the preset). With `--resume`: extends (or shortens) the run.
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of every random number in the run.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     seed: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
@@ -56,8 +57,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     super::init_threads(args.threads)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let mut trainer = match &args.resume {
-        Some(dir) => Trainer::resume(dir, threads)
-            .with_context(|| format!("resuming the run in {}", dir.display()))?,
+        Some(dir) => {
+            let mut overrides = args.set.clone();
+            if let Some(n) = args.iterations {
+                overrides.push(format!("iterations={n}"));
+            }
+            if !overrides.is_empty() {
+                let changes = amend_run(dir, &overrides)
+                    .with_context(|| format!("changing the settings of {}", dir.display()))?;
+                for (key, from, to) in &changes {
+                    eprintln!("{}: {key} = {from} -> {to}", dir.display());
+                }
+            }
+            Trainer::resume(dir, threads)
+                .with_context(|| format!("resuming the run in {}", dir.display()))?
+        }
         None => {
             let env = args.env.as_deref().expect("clap requires --env");
             let expert_path = args.expert.as_deref().expect("clap requires --expert");
