@@ -132,10 +132,20 @@ pub struct RandomPoolConfig {
     /// Random steps per burst of `from_expert_states` (fewer when the episode terminates).
     #[serde(default = "default_expert_horizon")]
     pub from_expert_horizon: usize,
+    /// The random actions of `from_expert_states` are drawn uniformly from the action box
+    /// stretched by this factor about its centre, then clipped to the box: each bound then gets
+    /// `(s - 1) / 2s` of the draws (1/6 at 1.5), where an expert's saturated actions are. 1 (the
+    /// default): uniform in the box.
+    #[serde(default = "default_action_scale")]
+    pub from_expert_action_scale: f64,
 }
 
 fn default_expert_horizon() -> usize {
     10
+}
+
+fn default_action_scale() -> f64 {
+    1.0
 }
 
 /// Settings of a regression network (M or pi).
@@ -481,6 +491,12 @@ impl Config {
             ),
             ("admission.fraction", self.admission.fraction, 0.0, 1.0),
             ("pi.average", self.pi.average, 0.0, 0.999),
+            (
+                "random_pool.from_expert_action_scale",
+                self.random_pool.from_expert_action_scale,
+                1.0,
+                100.0,
+            ),
         ] {
             if !(lo..=hi).contains(&v) {
                 return fail(format!("{name} must be in [{lo}, {hi}], got {v}"));

@@ -8,7 +8,7 @@ use cilo::demo::{demo_expert, DEMO_ENV};
 fn bursts_start_at_expert_states_and_follow_the_dynamics() {
     let expert = demo_expert(0).unwrap();
     let mut rng = rng_for(1, 0, 7);
-    let t = explore_from_expert_states(DEMO_ENV, &expert, 500, 5, &mut rng).unwrap();
+    let t = explore_from_expert_states(DEMO_ENV, &expert, 500, 5, 1.0, &mut rng).unwrap();
     assert_eq!(t.len(), 500);
     let d = t.obs_dim;
     let expert_rows: Vec<Vec<f32>> = (0..expert.len())
@@ -32,14 +32,31 @@ fn bursts_start_at_expert_states_and_follow_the_dynamics() {
     assert!(t.actions.iter().all(|a| (lo..=3.0).contains(a)));
     // The same seed gives the same data.
     let again =
-        explore_from_expert_states(DEMO_ENV, &expert, 500, 5, &mut rng_for(1, 0, 7)).unwrap();
+        explore_from_expert_states(DEMO_ENV, &expert, 500, 5, 1.0, &mut rng_for(1, 0, 7)).unwrap();
     assert_eq!(t, again);
+}
+
+#[test]
+fn a_stretched_action_box_puts_the_expected_share_at_the_bounds() {
+    let expert = demo_expert(0).unwrap();
+    let share_at_bounds = |scale: f64| {
+        let t =
+            explore_from_expert_states(DEMO_ENV, &expert, 4000, 5, scale, &mut rng_for(2, 0, 7))
+                .unwrap();
+        assert!(t.actions.iter().all(|a| (-3.0..=3.0).contains(a)));
+        t.actions.iter().filter(|a| a.abs() == 3.0).count() as f64 / t.actions.len() as f64
+    };
+    // Uniform in the box: (almost) never exactly at a bound. Stretched by 1.5: (1.5 - 1) / 1.5
+    // = 1/3 at one bound or the other (binomial, 4000 draws: std 0.0075).
+    assert!(share_at_bounds(1.0) < 0.001);
+    let s = share_at_bounds(1.5);
+    assert!((s - 1.0 / 3.0).abs() < 0.03, "share at the bounds: {s}");
 }
 
 #[test]
 fn an_observation_that_is_not_the_state_is_refused() {
     let expert = demo_expert(0).unwrap();
-    let e = explore_from_expert_states("Ant-v5", &expert, 10, 5, &mut rng_for(0, 0, 0))
+    let e = explore_from_expert_states("Ant-v5", &expert, 10, 5, 1.0, &mut rng_for(0, 0, 0))
         .err()
         .unwrap();
     assert!(e.to_string().contains("from_expert_states"), "{e}");

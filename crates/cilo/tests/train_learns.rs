@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use cilo::algo::{evaluate, evaluate_at, Trainer};
+use cilo::algo::{evaluate, evaluate_at, label_report, Trainer};
 use cilo::config::Config;
 use cilo::data::{collect_random, Dataset};
 use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
@@ -30,6 +30,30 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
             e.p_mean
         );
     }
+    // `cilo eval --labels` reads the checkpoint's M and labels as the run did: its error on the
+    // expert is the last metrics row's.
+    let dir = tmp.path().join("cilo");
+    let r = label_report(&dir, "last").unwrap();
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let logged: f64 = metrics
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(3)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((r.mae - logged).abs() < 1e-9, "{} against {logged}", r.mae);
+    assert_eq!(r.iteration, 2);
+    assert!((0.0..=1.0).contains(&r.at_bound_share));
+    let weighted = r.at_bound_share * r.mae_at_bound.max(0.0)
+        + (1.0 - r.at_bound_share) * r.mae_inside.max(0.0);
+    assert!(
+        (weighted - r.mae).abs() < 1e-6,
+        "{weighted} against {}",
+        r.mae
+    );
     // Trained towards uniform-random actions instead of M's labels: same loop, no learning.
     let broken = run(
         &tmp.path().join("broken"),
@@ -149,6 +173,14 @@ fn a_run_directory_is_never_reused_and_bad_inputs_are_named() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("11"), "{e}");
+
+    // A BC run has no M to report on.
+    let mut bc = small_config(1);
+    bc.method = cilo::config::Method::Bc;
+    let bc_dir = tmp.path().join("bc");
+    drop(Trainer::create(bc, &bc_dir, &expert, &random, 1).unwrap());
+    let e = label_report(&bc_dir, "last").err().unwrap();
+    assert!(e.to_string().contains("BC run has no inverse model"), "{e}");
 
     // A corrupt checkpoint.
     let mut t = Trainer::resume(&dir, 1).unwrap();

@@ -16,11 +16,14 @@ use crate::data::Dataset;
 
 /// Explores `transitions` random-action transitions in `spec`, each burst of at most `horizon`
 /// steps starting from an expert state drawn uniformly (and ending early at termination).
+/// The actions are uniform in the action box stretched by `action_scale` (>= 1) about its centre
+/// and clipped back to the box; at 1, uniform in the box.
 pub fn explore_from_expert_states(
     spec: &str,
     expert: &Dataset,
     transitions: usize,
     horizon: usize,
+    action_scale: f64,
     rng: &mut ChaCha8Rng,
 ) -> Result<Transitions, TrainError> {
     let mut env = envs::make(spec)?;
@@ -51,7 +54,13 @@ pub fn explore_from_expert_states(
             let a: Vec<f64> = low
                 .iter()
                 .zip(&high)
-                .map(|(&l, &h)| rng.random_range(l..=h))
+                .map(|(&l, &h)| {
+                    if action_scale == 1.0 {
+                        return rng.random_range(l..=h);
+                    }
+                    let (c, r) = ((l + h) / 2.0, (h - l) / 2.0 * action_scale);
+                    rng.random_range(c - r..=c + r).clamp(l, h)
+                })
                 .collect();
             let step = env.step(&a)?;
             out.push(&obs, &a, &step.obs);

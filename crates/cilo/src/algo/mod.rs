@@ -4,6 +4,7 @@
 pub mod cilo;
 pub mod eval;
 pub mod expert_starts;
+pub mod labels;
 pub mod rollout;
 pub mod state;
 pub mod steps;
@@ -11,6 +12,7 @@ pub mod trainer;
 pub mod transitions;
 
 pub use eval::{evaluate, evaluate_at, Evaluation};
+pub use labels::{label_report, LabelReport};
 pub use trainer::{amend_run, rng_for, References, Trainer, FIXED_ON_RESUME};
 
 use std::path::Path;

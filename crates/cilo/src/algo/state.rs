@@ -290,6 +290,17 @@ pub fn load_policy(
     read_normaliser_and_progress(dir, obs_dim)
 }
 
+/// Loads only M's weights from the checkpoint in `dir` and returns the normaliser and the
+/// counters.
+pub fn load_inverse_model(
+    dir: &Path,
+    m: &mut Model<f32>,
+    obs_dim: usize,
+) -> Result<(Normaliser, Progress), CheckpointError> {
+    checkpoint::load_into(m.network_mut(), &dir.join("m.safetensors")).map_err(|e| fail(dir, e))?;
+    read_normaliser_and_progress(dir, obs_dim)
+}
+
 /// `normaliser.npz` and `state.json` of the checkpoint in `dir`.
 fn read_normaliser_and_progress(
     dir: &Path,

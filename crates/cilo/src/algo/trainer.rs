@@ -168,6 +168,7 @@ impl Trainer {
                 expert,
                 extra,
                 cfg.random_pool.from_expert_horizon,
+                cfg.random_pool.from_expert_action_scale,
                 &mut rng,
             )?;
             let share = train_rows as f64 / random.len().max(1) as f64;
@@ -454,7 +455,8 @@ pub fn references(expert: &Dataset, random: &Dataset) -> Result<References, Trai
     })
 }
 
-fn dataset_transitions(ds: &Dataset, rows: std::ops::Range<usize>) -> Transitions {
+/// The dataset's rows `rows` as transitions (f32).
+pub fn dataset_transitions(ds: &Dataset, rows: std::ops::Range<usize>) -> Transitions {
     let mut t = Transitions::new(ds.obs_dim, ds.act_dim);
     for i in rows {
         t.push(ds.state(i), ds.action(i), ds.next_state(i));
@@ -518,17 +520,22 @@ pub fn build_policy(cfg: &Config, d: usize, a: usize) -> Result<Model<f32>, Trai
     Ok(Model::new(pi_net, pi_train)?)
 }
 
+/// Builds M for a configuration (seeded from `cfg.seed`).
+pub fn build_inverse_model(cfg: &Config, d: usize, a: usize) -> Result<Model<f32>, TrainError> {
+    let net = NetConfig::inverse_dynamics(d, a)
+        .with_hidden(cfg.m.hidden)
+        .with_seed(cfg.seed.wrapping_mul(3) + 1);
+    let mut train = TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr);
+    train.micro_batch = (cfg.m.micro_batch > 0).then_some(cfg.m.micro_batch);
+    Ok(Model::new(net, train)?)
+}
+
 /// Builds M, pi and D for a configuration (seeded from `cfg.seed`).
 pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Nets, TrainError> {
     let uses_m = cfg.method != Method::Bc;
     let uses_d = matches!(cfg.method, Method::Cilo | Method::CiloGreedy);
     let m = if uses_m {
-        let net = NetConfig::inverse_dynamics(d, a)
-            .with_hidden(cfg.m.hidden)
-            .with_seed(cfg.seed.wrapping_mul(3) + 1);
-        let mut train = TrainConfig::new(loss_of(cfg.m.loss), cfg.m.lr);
-        train.micro_batch = (cfg.m.micro_batch > 0).then_some(cfg.m.micro_batch);
-        Some(Model::new(net, train)?)
+        Some(build_inverse_model(cfg, d, a)?)
     } else {
         None
     };

@@ -25,6 +25,11 @@ pub struct Args {
           value_parser = clap::builder::PossibleValuesParser::new(
               cilo::nn::Precision::ALL.map(|p| p.name())))]
     precision: String,
+    /// Instead of rolling pi out: how well the checkpoint's inverse model M labels the run's
+    /// expert transitions (mean absolute errors against the expert's actions, at the action
+    /// bounds and inside, at the episodes' launch and after).
+    #[arg(long, conflicts_with_all = ["episodes", "precision"])]
+    labels: bool,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -34,6 +39,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     super::init_threads(args.threads)?;
     anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1");
+    if args.labels {
+        return labels(&args);
+    }
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let precision = match args.precision.as_str() {
         "f32" => None,
@@ -66,5 +74,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             e.references.expert, e.references.random
         );
     }
+    Ok(())
+}
+
+/// `cilo eval --labels`.
+fn labels(args: &Args) -> anyhow::Result<()> {
+    let r = cilo::algo::label_report(&args.dir, &args.checkpoint)?;
+    if args.json {
+        println!("{}", json!(r));
+        return Ok(());
+    }
+    let dims: Vec<String> = r.mae_per_dim.iter().map(|e| format!("{e:.3}")).collect();
+    println!(
+        "M of the {} checkpoint (after {} iterations) on the expert's {} transitions, mean absolute error:",
+        r.checkpoint, r.iteration, r.transitions
+    );
+    println!(
+        "  all {:.4}; per action dimension {}",
+        r.mae,
+        dims.join(" ")
+    );
+    println!(
+        "  at a bound ({:.1}% of the expert's entries) {:.4}, {:.1}% of them labelled short of it; inside {:.4}",
+        100.0 * r.at_bound_share,
+        r.mae_at_bound,
+        100.0 * r.at_bound_short_share,
+        r.mae_inside
+    );
+    println!(
+        "  first {} steps of each episode {:.4}; after {:.4}",
+        cilo::algo::labels::LAUNCH_STEPS,
+        r.mae_launch,
+        r.mae_after_launch
+    );
     Ok(())
 }

@@ -1,0 +1,125 @@
+//! `cilo eval --labels`: how well a run's inverse model M labels the expert's transitions, and
+//! where it labels them worst. A diagnostic: CILO itself never reads the expert's actions.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::state;
+use super::steps::label_expert;
+use super::trainer::{build_inverse_model, dataset_transitions, files, open_run};
+use super::TrainError;
+use crate::config::Method;
+
+/// Steps from an episode's start counted as its launch in [`LabelReport`].
+pub const LAUNCH_STEPS: usize = 50;
+
+/// M's labels against the expert's own actions (mean absolute errors, in action units).
+#[derive(Debug, Clone, Serialize)]
+pub struct LabelReport {
+    /// The checkpoint read (`best` or `last`).
+    pub checkpoint: String,
+    /// The iteration it was saved at.
+    pub iteration: usize,
+    /// Expert transitions labelled.
+    pub transitions: usize,
+    /// Over every action entry.
+    pub mae: f64,
+    /// Per action dimension.
+    pub mae_per_dim: Vec<f64>,
+    /// Share of the expert's action entries at a bound of the action box (within 0.05% of its
+    /// width).
+    pub at_bound_share: f64,
+    /// Over the entries at a bound.
+    pub mae_at_bound: f64,
+    /// Over the others.
+    pub mae_inside: f64,
+    /// Share of the at-bound entries whose label falls short of the bound (towards the inside).
+    pub at_bound_short_share: f64,
+    /// Over the first [`LAUNCH_STEPS`] steps of every episode.
+    pub mae_launch: f64,
+    /// Over the remaining steps.
+    pub mae_after_launch: f64,
+}
+
+/// Labels the expert transitions of the run in `dir` with the M of its `which` checkpoint and
+/// compares them with the expert's actions.
+pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> {
+    let (cfg, expert, _, _) = open_run(dir)?;
+    if cfg.method == Method::Bc {
+        return Err(TrainError::Corrupt(format!(
+            "{}: a BC run has no inverse model to report on",
+            dir.display()
+        )));
+    }
+    let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
+    let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
+        TrainError::Corrupt(format!(
+            "{}: no checkpoint (has the run finished an iteration?)",
+            ckpt_dir.display()
+        ))
+    })?;
+    let space = envs::make(&cfg.env)?.action_space().clone();
+    let (d, a) = (expert.obs_dim, expert.act_dim);
+    let mut m = build_inverse_model(&cfg, d, a)?;
+    let (norm, progress) = state::load_inverse_model(&ckpt, &mut m, d)?;
+    let pairs = dataset_transitions(&expert, 0..expert.len());
+    let labels = label_expert(&mut m, &pairs, &norm)?;
+
+    let mut per_dim = vec![(0.0, 0usize); a];
+    // (sum of errors, count) per group.
+    let zero = (0.0, 0usize);
+    let (mut bound, mut inside, mut launch, mut after) = (zero, zero, zero, zero);
+    let mut short = 0usize;
+    let mean = |(s, n): (f64, usize)| if n == 0 { f64::NAN } else { s / n as f64 };
+    let add = |acc: &mut (f64, usize), e: f64| {
+        acc.0 += e;
+        acc.1 += 1;
+    };
+    for ep in expert.episodes() {
+        for i in ep.clone() {
+            for j in 0..a {
+                let y = expert.action(i)[j];
+                let l = f64::from(labels[i * a + j]);
+                let e = (l - y).abs();
+                add(&mut per_dim[j], e);
+                let (lo, hi) = (space.low[j], space.high[j]);
+                let tol = 5e-4 * (hi - lo);
+                if y <= lo + tol || y >= hi - tol {
+                    add(&mut bound, e);
+                    let towards_inside = if y >= hi - tol { l < y } else { l > y };
+                    short += usize::from(towards_inside);
+                } else {
+                    add(&mut inside, e);
+                }
+                add(
+                    if i - ep.start < LAUNCH_STEPS {
+                        &mut launch
+                    } else {
+                        &mut after
+                    },
+                    e,
+                );
+            }
+        }
+    }
+    let entries = labels.len().max(1);
+    let total: f64 = per_dim.iter().map(|p| p.0).sum();
+    Ok(LabelReport {
+        checkpoint: which.to_string(),
+        iteration: progress.iteration,
+        transitions: expert.len(),
+        mae: total / entries as f64,
+        mae_per_dim: per_dim.into_iter().map(mean).collect(),
+        at_bound_share: bound.1 as f64 / entries as f64,
+        mae_at_bound: mean(bound),
+        mae_inside: mean(inside),
+        at_bound_short_share: if bound.1 == 0 {
+            f64::NAN
+        } else {
+            short as f64 / bound.1 as f64
+        },
+        mae_launch: mean(launch),
+        mae_after_launch: mean(after),
+    })
+}
