@@ -1,6 +1,7 @@
 //! CILO and its baselines: the six steps (`cilo.rs`), the pieces they call (`steps.rs`),
 //! rollouts, the run that drives the iterations, checkpoints and evaluation.
 
+pub mod amend;
 pub mod cilo;
 pub mod eval;
 pub mod expert_starts;
@@ -11,9 +12,10 @@ pub mod steps;
 pub mod trainer;
 pub mod transitions;
 
+pub use amend::{amend_run, FIXED_ON_RESUME};
 pub use eval::{evaluate, evaluate_at, Evaluation};
 pub use labels::{label_report, LabelReport};
-pub use trainer::{amend_run, rng_for, References, Trainer, FIXED_ON_RESUME};
+pub use trainer::{rng_for, References, Trainer};
 
 use std::path::Path;
 

@@ -349,79 +349,8 @@ pub fn open_run(dir: &Path) -> Result<(Config, Dataset, Dataset, References), Tr
     Ok((cfg, expert, random, refs))
 }
 
-/// Settings a resumed run keeps: they fix its data, its networks' shapes, or what it is. A key
-/// stands for itself and every key below it.
-pub const FIXED_ON_RESUME: &[&str] = &[
-    "preset",
-    "task",
-    "env",
-    "method",
-    "seed",
-    "normalise_states",
-    "random_pool",
-    "m.hidden",
-    "pi.hidden",
-    "pi.average",
-    "d.depth",
-    "d.arch",
-    "d.expert_window",
-];
-
-/// Changes the settings of the run in `dir` from its next iteration on: `key=value` overrides
-/// (e.g. `iterations=40` to extend it) merged over its `config.toml`, which is rewritten. Each
-/// change is appended to the run's `config-changes.log` with the iteration it takes effect at.
-/// Returns the changes as (key, old value, new value).
-///
-/// Refused, with the run left as it was: a key of [`FIXED_ON_RESUME`], or fewer iterations than
-/// the run has done.
-pub fn amend_run(
-    dir: &Path,
-    overrides: &[String],
-) -> Result<Vec<(String, String, String)>, TrainError> {
-    let (cfg, _, _, _) = open_run(dir)?;
-    let amended = cfg.with_overrides(overrides)?;
-    let changes = cfg.changes_to(&amended);
-    let path = dir.display().to_string();
-    if let Some((key, from, to)) = changes.iter().find(|(k, _, _)| {
-        FIXED_ON_RESUME
-            .iter()
-            .any(|f| k == f || k.starts_with(&format!("{f}.")))
-    }) {
-        return Err(TrainError::FixedOnResume {
-            dir: path,
-            key: key.clone(),
-            stored: from.clone(),
-            asked: to.clone(),
-        });
-    }
-    let done =
-        iterations_done(state::resolve(&dir.join(files::CHECKPOINTS).join("last")).as_deref())?;
-    if amended.iterations < done {
-        return Err(TrainError::IterationsDone {
-            dir: path,
-            asked: amended.iterations,
-            done,
-        });
-    }
-    if changes.is_empty() {
-        return Ok(changes);
-    }
-    let log_path = dir.join(files::CONFIG_CHANGES);
-    let mut log = match std::fs::read_to_string(&log_path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(TrainError::file(&log_path, e)),
-    };
-    for (key, from, to) in &changes {
-        log.push_str(&format!("from iteration {done}: {key} = {from} -> {to}\n"));
-    }
-    write_text(&log_path, &log)?;
-    write_text(&dir.join(files::CONFIG), &amended.to_toml())?;
-    Ok(changes)
-}
-
 /// Iterations done by the run whose last checkpoint is `last` (none: 0).
-fn iterations_done(last: Option<&Path>) -> Result<usize, TrainError> {
+pub fn iterations_done(last: Option<&Path>) -> Result<usize, TrainError> {
     let Some(ckpt) = last else {
         return Ok(0);
     };
@@ -566,6 +495,7 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
     })
 }
 
-fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
+/// Writes `text` to `path` atomically (a temporary file, then a rename).
+pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
     crate::run::atomic::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::file(path, e))
 }
