@@ -2,7 +2,7 @@
 //! ends: the same checkpoint files, byte for byte, and the same metrics rows. And a resumed run
 //! can be extended (`--iterations`) and change how it continues (`--set`), not what it is.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -25,6 +25,16 @@ const SMALL: &[&str] = &[
     "admission.rule=\"all-then-fooled\"",
     "admission.until=3",
 ];
+
+/// The demo expert written to `dir/expert.npz`.
+fn demo_expert_file(dir: &Path) -> PathBuf {
+    let path = dir.join("expert.npz");
+    demo_expert(0)
+        .unwrap()
+        .write(&path, Layout::Experts)
+        .unwrap();
+    path
+}
 
 fn train(expert: &Path, out: &Path) -> Command {
     train_for(expert, out, ITERATIONS)
@@ -53,11 +63,7 @@ fn metrics_rows(dir: &Path) -> usize {
 #[test]
 fn a_run_killed_mid_way_and_resumed_is_the_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
-    let expert = tmp.path().join("expert.npz");
-    demo_expert(0)
-        .unwrap()
-        .write(&expert, Layout::Experts)
-        .unwrap();
+    let expert = demo_expert_file(tmp.path());
 
     let straight = tmp.path().join("straight");
     let out = train(&expert, &straight).output().unwrap();
@@ -158,11 +164,7 @@ fn resume_with(dir: &Path, more: &[&str]) -> Result<String, String> {
 #[test]
 fn a_resumed_run_can_be_extended_and_change_how_it_continues_but_not_what_it_is() {
     let tmp = tempfile::tempdir().unwrap();
-    let expert = tmp.path().join("expert.npz");
-    demo_expert(0)
-        .unwrap()
-        .write(&expert, Layout::Experts)
-        .unwrap();
+    let expert = demo_expert_file(tmp.path());
     let ok = |mut c: Command| {
         let out = c.output().unwrap();
         assert!(

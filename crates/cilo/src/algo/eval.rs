@@ -64,13 +64,7 @@ pub fn evaluate_at(
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
     let (cfg, _, _, refs) = open_run(dir)?;
-    let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
-    let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
-        TrainError::Corrupt(format!(
-            "{}: no checkpoint (has the run finished an iteration?)",
-            ckpt_dir.display()
-        ))
-    })?;
+    let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
     let mut pi = build_policy(&cfg, d, a)?;
@@ -140,5 +134,16 @@ pub fn evaluate_at(
             Some(p) => p.name(),
         }
         .to_string(),
+    })
+}
+
+/// The directory of the run's `which` checkpoint (`best` or `last`), or an error naming it.
+pub(crate) fn checkpoint_dir(dir: &Path, which: &str) -> Result<std::path::PathBuf, TrainError> {
+    let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
+    state::resolve(&ckpt_dir).ok_or_else(|| {
+        TrainError::Corrupt(format!(
+            "{}: no checkpoint (has the run finished an iteration?)",
+            ckpt_dir.display()
+        ))
     })
 }

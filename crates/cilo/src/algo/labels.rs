@@ -5,9 +5,10 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::eval::checkpoint_dir;
 use super::state;
 use super::steps::label_expert;
-use super::trainer::{build_inverse_model, dataset_transitions, files, open_run};
+use super::trainer::{build_inverse_model, dataset_transitions, open_run};
 use super::TrainError;
 use crate::config::Method;
 
@@ -52,13 +53,7 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
             dir.display()
         )));
     }
-    let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
-    let ckpt = state::resolve(&ckpt_dir).ok_or_else(|| {
-        TrainError::Corrupt(format!(
-            "{}: no checkpoint (has the run finished an iteration?)",
-            ckpt_dir.display()
-        ))
-    })?;
+    let ckpt = checkpoint_dir(dir, which)?;
     let space = envs::make(&cfg.env)?.action_space().clone();
     let (d, a) = (expert.obs_dim, expert.act_dim);
     let mut m = build_inverse_model(&cfg, d, a)?;
