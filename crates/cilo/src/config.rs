@@ -2,7 +2,9 @@
 //! an optional TOML file and `key=value` overrides, in that order.
 //!
 //! A preset file has a `[defaults]` table and one `[tasks."ENV-ID"]` table per task; the task's table
-//! is merged over the defaults key by key. The resolved [`Config`] is what a run directory records.
+//! is merged over the defaults key by key. A preset may instead `extends = "other"`: it starts from
+//! the other preset's settings for the task and merges its own tables over them. The resolved
+//! [`Config`] is what a run directory records.
 
 use std::path::Path;
 
@@ -14,6 +16,7 @@ use toml::{Table, Value};
 pub const PRESETS: &[(&str, &str)] = &[
     ("paper", include_str!("../presets/paper.toml")),
     ("scripts", include_str!("../presets/scripts.toml")),
+    ("states", include_str!("../presets/states.toml")),
 ];
 
 /// Errors while resolving a configuration.
@@ -295,33 +298,7 @@ impl Config {
         file: Option<&Path>,
         overrides: &[String],
     ) -> Result<Config, ConfigError> {
-        let text = PRESETS
-            .iter()
-            .find(|(name, _)| *name == preset)
-            .map(|(_, text)| *text)
-            .ok_or_else(|| ConfigError::UnknownPreset {
-                name: preset.to_string(),
-                known: PRESETS
-                    .iter()
-                    .map(|(n, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })?;
-        let source = format!("preset '{preset}'");
-        let doc = parse_table(text, &source)?;
-        let mut table = sub_table(&doc, "defaults", &source)?;
-        let tasks = sub_table(&doc, "tasks", &source)?;
-        let task_table = match tasks.get(task) {
-            Some(Value::Table(t)) => t.clone(),
-            _ => {
-                return Err(ConfigError::UnknownTask {
-                    preset: preset.to_string(),
-                    task: task.to_string(),
-                    known: tasks.keys().cloned().collect::<Vec<_>>().join(", "),
-                })
-            }
-        };
-        merge(&mut table, task_table);
+        let mut table = preset_table(PRESETS, preset, task, 0)?;
         table
             .entry("env")
             .or_insert_with(|| Value::String(task.to_string()));
@@ -509,21 +486,140 @@ impl Config {
     }
 }
 
+/// The most presets an `extends` chain may pass through (a guard against cycles).
+const MAX_EXTENDS: usize = 4;
+
+fn preset_text<'a>(presets: &[(&str, &'a str)], preset: &str) -> Result<&'a str, ConfigError> {
+    presets
+        .iter()
+        .find(|(name, _)| *name == preset)
+        .map(|(_, text)| *text)
+        .ok_or_else(|| ConfigError::UnknownPreset {
+            name: preset.to_string(),
+            known: presets
+                .iter()
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}
+
+/// The name of the preset `preset` extends, if any (its top-level `extends` key).
+fn preset_base(doc: &Table, source: &str) -> Result<Option<String>, ConfigError> {
+    match doc.get("extends") {
+        None => Ok(None),
+        Some(Value::String(base)) => Ok(Some(base.clone())),
+        Some(other) => Err(ConfigError::Invalid {
+            source_name: source.to_string(),
+            message: format!(
+                "extends: expected the name of a preset, found {}",
+                other.type_str()
+            ),
+        }),
+    }
+}
+
+/// The tasks `preset` covers: its own `[tasks]` tables, and those of the preset it extends.
+pub fn preset_tasks(preset: &str) -> Result<Vec<String>, ConfigError> {
+    tasks_of(PRESETS, preset, 0)
+}
+
+fn tasks_of(
+    presets: &[(&str, &str)],
+    preset: &str,
+    depth: usize,
+) -> Result<Vec<String>, ConfigError> {
+    let source = format!("preset '{preset}'");
+    let doc = parse_table(preset_text(presets, preset)?, &source)?;
+    let mut tasks = match preset_base(&doc, &source)? {
+        Some(_) if depth >= MAX_EXTENDS => return Err(too_deep(&source)),
+        Some(base) => tasks_of(presets, &base, depth + 1)?,
+        None => Vec::new(),
+    };
+    if let Some(Value::Table(own)) = doc.get("tasks") {
+        for task in own.keys() {
+            if !tasks.contains(task) {
+                tasks.push(task.clone());
+            }
+        }
+    }
+    Ok(tasks)
+}
+
+/// The settings `preset` gives `task`, before any file or override. A preset that `extends`
+/// another starts from the other's settings for the task (its defaults and task table), then
+/// merges its own `[defaults]`, then its own task table if it has one; the task must be covered
+/// by one of the two.
+fn preset_table(
+    presets: &[(&str, &str)],
+    preset: &str,
+    task: &str,
+    depth: usize,
+) -> Result<Table, ConfigError> {
+    let source = format!("preset '{preset}'");
+    let doc = parse_table(preset_text(presets, preset)?, &source)?;
+    let base = preset_base(&doc, &source)?;
+    let (mut table, inherited) = match &base {
+        Some(_) if depth >= MAX_EXTENDS => return Err(too_deep(&source)),
+        Some(base) => match preset_table(presets, base, task, depth + 1) {
+            Ok(t) => (t, true),
+            Err(ConfigError::UnknownTask { .. }) => (Table::new(), false),
+            Err(e) => return Err(e),
+        },
+        None => (Table::new(), false),
+    };
+    match (doc.get("defaults"), &base) {
+        (Some(Value::Table(d)), _) => merge(&mut table, d.clone()),
+        (None, Some(_)) => {}
+        _ => {
+            return Err(ConfigError::Invalid {
+                source_name: source,
+                message: "expected a [defaults] table".into(),
+            })
+        }
+    }
+    let own = match doc.get("tasks") {
+        Some(Value::Table(t)) => t.get(task).cloned(),
+        None if base.is_some() => None,
+        _ => {
+            return Err(ConfigError::Invalid {
+                source_name: source,
+                message: "expected a [tasks] table".into(),
+            })
+        }
+    };
+    match own {
+        Some(Value::Table(t)) => merge(&mut table, t),
+        Some(_) => {
+            return Err(ConfigError::Invalid {
+                source_name: source,
+                message: format!("tasks.\"{task}\": expected a table"),
+            })
+        }
+        None if inherited => {}
+        None => {
+            return Err(ConfigError::UnknownTask {
+                preset: preset.to_string(),
+                task: task.to_string(),
+                known: tasks_of(presets, preset, depth)?.join(", "),
+            })
+        }
+    }
+    Ok(table)
+}
+
+fn too_deep(source: &str) -> ConfigError {
+    ConfigError::Invalid {
+        source_name: source.to_string(),
+        message: format!("extends: a chain of more than {MAX_EXTENDS} presets (a cycle?)"),
+    }
+}
+
 fn parse_table(text: &str, source_name: &str) -> Result<Table, ConfigError> {
     text.parse::<Table>().map_err(|e| ConfigError::Invalid {
         source_name: source_name.to_string(),
         message: e.message().to_string(),
     })
-}
-
-fn sub_table(doc: &Table, key: &str, source_name: &str) -> Result<Table, ConfigError> {
-    match doc.get(key) {
-        Some(Value::Table(t)) => Ok(t.clone()),
-        _ => Err(ConfigError::Invalid {
-            source_name: source_name.to_string(),
-            message: format!("expected a [{key}] table"),
-        }),
-    }
 }
 
 /// Merges `over` into `base`: tables recursively, every other value replaced.
@@ -578,17 +674,91 @@ mod tests {
 
     #[test]
     fn every_preset_resolves_for_every_task() {
-        for (preset, text) in PRESETS {
-            let doc: Table = text.parse().unwrap();
-            let tasks = doc["tasks"].as_table().unwrap();
+        for (preset, _) in PRESETS {
+            let tasks = preset_tasks(preset).unwrap();
             assert!(tasks.len() >= 6, "{preset} covers {} tasks", tasks.len());
-            for task in tasks.keys() {
+            for task in &tasks {
                 let c = Config::resolve(preset, task, None, &[]).unwrap();
                 assert_eq!(&c.task, task);
+                assert_eq!(&c.preset, preset);
                 let again = Config::from_toml(&c.to_toml(), "round trip").unwrap();
                 assert_eq!(c, again);
             }
         }
+    }
+
+    #[test]
+    fn states_preset_is_paper_with_its_options() {
+        let common = [
+            "random_pool.from_expert_states=50000",
+            "admission.rule=\"top-fraction\"",
+            "admission.fraction=0.2",
+            "admission.capacity=200000",
+        ];
+        let own: &[(&str, &[&str])] = &[
+            ("Hopper-v5", &["random_pool.from_expert_action_scale=1.5"]),
+            ("Swimmer-v5", &["random_pool.from_expert_action_scale=3.0"]),
+            ("HalfCheetah-v5", &["pi.repeat=40"]),
+            ("Ant-v5", &[]),
+            ("InvertedPendulum-v5", &[]),
+        ];
+        assert_eq!(
+            preset_tasks("states").unwrap(),
+            preset_tasks("paper").unwrap()
+        );
+        for (task, extra) in own {
+            let overrides: Vec<String> = common
+                .iter()
+                .chain(extra.iter())
+                .map(|o| o.to_string())
+                .collect();
+            let mut expected = Config::resolve("paper", task, None, &overrides).unwrap();
+            expected.preset = "states".into();
+            assert_eq!(
+                Config::resolve("states", task, None, &[]).unwrap(),
+                expected,
+                "{task}"
+            );
+        }
+    }
+
+    #[test]
+    fn extends_chains_are_checked() {
+        let base = "[defaults]\niterations = 5\nrollout_episodes = 1\n[tasks.a]\n";
+        let presets: &[(&str, &str)] = &[
+            ("base", base),
+            (
+                "child",
+                "extends = \"base\"\n[defaults]\niterations = 7\n[tasks.b]\n",
+            ),
+            ("loop1", "extends = \"loop2\""),
+            ("loop2", "extends = \"loop1\""),
+            ("typo", "extends = \"nope\""),
+            ("number", "extends = 3"),
+        ];
+        let a = preset_table(presets, "child", "a", 0).unwrap();
+        assert_eq!(a["iterations"].as_integer(), Some(7));
+        assert_eq!(a["rollout_episodes"].as_integer(), Some(1));
+        let b = preset_table(presets, "child", "b", 0).unwrap();
+        assert_eq!(b["iterations"].as_integer(), Some(7));
+        assert!(!b.contains_key("rollout_episodes"));
+        assert_eq!(tasks_of(presets, "child", 0).unwrap(), ["a", "b"]);
+        let err = |name: &str| preset_table(presets, name, "a", 0).unwrap_err().to_string();
+        assert!(preset_table(presets, "child", "c", 0)
+            .unwrap_err()
+            .to_string()
+            .contains("no settings for task 'c'; it covers: a, b"),);
+        assert!(
+            err("loop1").contains("a chain of more than 4 presets"),
+            "{}",
+            err("loop1")
+        );
+        assert!(
+            err("typo").contains("unknown preset 'nope'"),
+            "{}",
+            err("typo")
+        );
+        assert!(err("number").contains("extends: expected the name of a preset"));
     }
 
     #[test]

@@ -9,7 +9,8 @@
 //! ```
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 use serde::Serialize;
 
@@ -37,14 +38,19 @@ pub struct Plan {
     pub experts: Vec<PathBuf>,
     /// Evaluation episodes per run.
     pub eval_episodes: usize,
-    /// Worker threads.
+    /// Worker threads of each run.
     pub threads: usize,
+    /// Runs trained at once (1: one after the other).
+    pub jobs: usize,
     /// Extra `key=value` overrides for every run.
     pub overrides: Vec<String>,
 }
 
-/// Mean P curves: (task, method, points).
-type Curves = Vec<(String, String, Vec<(f64, f64)>)>;
+/// A mean P curve: (task, method, points).
+type MeanCurve = (String, String, Vec<(f64, f64)>);
+
+/// The mean P curves of the table.
+type Curves = Vec<MeanCurve>;
 
 /// One row of `results.csv`.
 #[derive(Debug, Clone, Serialize)]
@@ -77,130 +83,286 @@ pub struct ResultRow {
     pub env_steps_to_p09: Option<f64>,
     /// Mean wall seconds per run (sum of its iterations).
     pub wall_secs: f64,
-    /// Peak resident memory of the process while it trained these runs, MB; NaN when some
-    /// seed was trained (in part) by an earlier invocation, whose peak is not known here.
+    /// Peak resident memory of the process while it trained these runs, MB (with several jobs:
+    /// while it trained all runs of the plan); NaN when some seed was trained (in part) by an
+    /// earlier invocation, whose peak is not known here.
     pub peak_mb: f64,
 }
 
-/// Runs (or resumes, or skips when finished) every run of the plan, then writes the results.
-/// `progress` receives a line of text per finished run.
+/// One run of the plan.
+struct RunPlan {
+    label: String,
+    dir: PathBuf,
+    cfg: Config,
+}
+
+/// The seeds of one task and method, which make one row of the table.
+struct Group<'a> {
+    task: &'a str,
+    method: &'a str,
+    expert: &'a Path,
+    pool: PathBuf,
+    runs: Vec<RunPlan>,
+}
+
+/// Runs (or resumes, or skips when finished) every run of the plan, `plan.jobs` at a time, then
+/// writes the results. `progress` receives a line of text per finished run.
+///
+/// Every run's configuration is resolved, and checked against what its directory holds, before
+/// any is trained. With one job the groups (task and method) are trained and tabled one after
+/// the other, so each row's peak memory is its own; with more, all runs are trained first.
 pub fn reproduce(
     plan: &Plan,
     out: &Path,
-    mut progress: impl FnMut(&str),
-    mut on_iteration: impl FnMut(&str, &IterationMetrics),
+    progress: impl FnMut(&str) + Send,
+    on_iteration: impl FnMut(&str, &IterationMetrics) + Send,
 ) -> Result<Vec<ResultRow>, TrainError> {
     std::fs::create_dir_all(out.join("pools")).map_err(|e| TrainError::file(out, e))?;
-    let mut rows = Vec::new();
-    let mut curves: Curves = Vec::new();
-    for (task, expert_path) in plan.tasks.iter().zip(&plan.experts) {
+    let progress = Mutex::new(progress);
+    let say = |line: &str| (progress.lock().unwrap_or_else(|e| e.into_inner()))(line);
+    let on_iteration = Mutex::new(on_iteration);
+    let mut groups = Vec::new();
+    for (task, expert) in plan.tasks.iter().zip(&plan.experts) {
         let base = Config::resolve(&plan.preset, task, None, &plan.overrides)?;
-        let pool_path = out.join("pools").join(format!("{task}.npz"));
-        if !pool_path.exists() {
-            progress(&format!(
+        let pool = out.join("pools").join(format!("{task}.npz"));
+        if !pool.exists() {
+            say(&format!(
                 "{task}: collecting the random pool ({} steps)",
                 base.random_pool.steps
             ));
-            let pool = crate::data::collect_random(&base.env, base.random_pool.steps, 0)?;
-            pool.write(&pool_path, Layout::Experts)?;
+            crate::data::collect_random(&base.env, base.random_pool.steps, 0)?
+                .write(&pool, Layout::Experts)?;
         }
         for method in &plan.methods {
-            let mut evals = Vec::new();
-            let mut reach = Vec::new();
-            let mut wall = Vec::new();
-            let mut per_seed_curves = Vec::new();
-            reset_peak_rss();
-            let mut iterations = 0;
-            // The peak is only this process's when every seed trained here from the start.
-            let mut trained_here = true;
-            for seed in 0..plan.seeds {
-                let dir = out
-                    .join("runs")
-                    .join(task)
-                    .join(method)
-                    .join(format!("seed{seed}"));
-                let mut overrides = plan.overrides.clone();
-                overrides.push(format!("method=\"{method}\""));
-                overrides.push(format!("seed={seed}"));
-                if let Some(n) = plan.iterations {
-                    overrides.push(format!("iterations={n}"));
-                }
-                let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
-                iterations = cfg.iterations;
-                let label = format!("{task} {method} seed {seed}");
-                let started = Instant::now();
-                let mut trainer = if dir.join(files::CONFIG).exists() {
-                    check_same_config(&dir, &cfg)?;
-                    Trainer::resume(&dir, plan.threads)?
-                } else {
-                    // Read per run: the trainer keeps its own copies, so these go at once.
-                    let expert = Dataset::read(expert_path)?;
-                    let pool = Dataset::read(&pool_path)?;
-                    Trainer::create(cfg, &dir, &expert, &pool, plan.threads)?
-                };
-                let before = trainer.progress.iteration;
-                trainer.run(|row| on_iteration(&label, row))?;
-                trained_here &= trainer.progress.iteration > before && before == 0;
-                drop(trainer);
-                let log = MetricsLog::resume(&dir.join(files::METRICS), usize::MAX)
-                    .map_err(|e| TrainError::file(&dir, e))?;
-                let first = log.rows().iter().find(|r| r.p_mean >= 0.9);
-                reach.push(first.map(|r| (r.iteration as f64, r.env_steps as f64)));
-                wall.push(log.rows().iter().map(|r| r.secs_total).sum::<f64>());
-                per_seed_curves.push(log.rows().iter().map(|r| r.p_mean).collect::<Vec<_>>());
-                let e = evaluate(&dir, "best", plan.eval_episodes, plan.threads)?;
-                progress(&format!(
-                    "{label}: best checkpoint P {:.3} AER {:.1} ({:.0} s)",
-                    e.p_mean,
-                    e.aer_mean,
-                    started.elapsed().as_secs_f64()
-                ));
-                evals.push(e);
-            }
-            let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
-            let aers: Vec<f64> = evals.iter().map(|e| e.aer_mean).collect();
-            let (p_mean, p_std) = crate::algo::steps::mean_std(&ps);
-            let (aer_mean, aer_std) = crate::algo::steps::mean_std(&aers);
-            let reached: Vec<(f64, f64)> = reach.iter().flatten().copied().collect();
-            let all_reached = !reach.is_empty() && reached.len() == reach.len();
-            let refs = evals[0].references;
-            rows.push(ResultRow {
-                task: task.clone(),
-                method: method.clone(),
-                seeds: evals.len(),
-                p_mean,
-                p_std,
-                p_last: per_seed_curves.iter().filter_map(|c| c.last()).sum::<f64>()
-                    / per_seed_curves.len().max(1) as f64,
-                aer_mean,
-                aer_std,
-                expert_return: refs.expert,
-                random_return: refs.random,
-                iterations,
-                iterations_to_p09: all_reached
-                    .then(|| reached.iter().map(|r| r.0).sum::<f64>() / reached.len() as f64),
-                env_steps_to_p09: all_reached
-                    .then(|| reached.iter().map(|r| r.1).sum::<f64>() / reached.len() as f64),
-                wall_secs: wall.iter().sum::<f64>() / wall.len().max(1) as f64,
-                peak_mb: if trained_here {
-                    peak_rss_mb()
-                } else {
-                    f64::NAN
-                },
+            let runs = (0..plan.seeds)
+                .map(|seed| plan_run(plan, out, task, method, seed))
+                .collect::<Result<Vec<_>, _>>()?;
+            groups.push(Group {
+                task,
+                method,
+                expert,
+                pool: pool.clone(),
+                runs,
             });
-            let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
-            let mean_curve = (0..len)
-                .map(|i| {
-                    let v = per_seed_curves.iter().map(|c| c[i]).sum::<f64>()
-                        / per_seed_curves.len() as f64;
-                    (i as f64, v)
-                })
-                .collect();
-            curves.push((task.clone(), method.clone(), mean_curve));
+        }
+    }
+    let mut rows = Vec::new();
+    let mut curves: Curves = Vec::new();
+    let jobs = plan.jobs.max(1);
+    if jobs == 1 {
+        for group in &groups {
+            reset_peak_rss();
+            let runs: Vec<(&Group, &RunPlan)> = group.runs.iter().map(|r| (group, r)).collect();
+            let fresh = train_runs(&runs, 1, plan.threads, &on_iteration)?;
+            let peak = if fresh.iter().all(|&f| f) {
+                peak_rss_mb()
+            } else {
+                f64::NAN
+            };
+            let (row, curve) = table_group(plan, group, peak, &say)?;
+            rows.push(row);
+            curves.push(curve);
+            write_results(out, plan, &rows, &curves)?;
+        }
+    } else {
+        reset_peak_rss();
+        let runs: Vec<(&Group, &RunPlan)> = groups
+            .iter()
+            .flat_map(|g| g.runs.iter().map(move |r| (g, r)))
+            .collect();
+        let fresh = train_runs(&runs, jobs, plan.threads, &on_iteration)?;
+        let peak = if fresh.iter().all(|&f| f) {
+            peak_rss_mb()
+        } else {
+            f64::NAN
+        };
+        for group in &groups {
+            let (row, curve) = table_group(plan, group, peak, &say)?;
+            rows.push(row);
+            curves.push(curve);
             write_results(out, plan, &rows, &curves)?;
         }
     }
     Ok(rows)
+}
+
+/// Resolves one run's configuration and, when its directory already holds a run, checks that it
+/// is the same.
+fn plan_run(
+    plan: &Plan,
+    out: &Path,
+    task: &str,
+    method: &str,
+    seed: u64,
+) -> Result<RunPlan, TrainError> {
+    let dir = out
+        .join("runs")
+        .join(task)
+        .join(method)
+        .join(format!("seed{seed}"));
+    let mut overrides = plan.overrides.clone();
+    overrides.push(format!("method=\"{method}\""));
+    overrides.push(format!("seed={seed}"));
+    if let Some(n) = plan.iterations {
+        overrides.push(format!("iterations={n}"));
+    }
+    let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
+    if dir.join(files::CONFIG).exists() {
+        check_same_config(&dir, &cfg)?;
+    }
+    Ok(RunPlan {
+        label: format!("{task} {method} seed {seed}"),
+        dir,
+        cfg,
+    })
+}
+
+/// Trains `runs`, `jobs` at a time; returns, per run, whether it was trained here from its first
+/// iteration. With more than one job each run gets its own pool of `threads` worker threads, so
+/// it computes exactly what it would alone. After a failure no further run is started; the
+/// first failure (in plan order) is returned once the running ones have finished.
+fn train_runs<F>(
+    runs: &[(&Group, &RunPlan)],
+    jobs: usize,
+    threads: usize,
+    on_iteration: &Mutex<F>,
+) -> Result<Vec<bool>, TrainError>
+where
+    F: FnMut(&str, &IterationMetrics) + Send,
+{
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let outcomes: Vec<Mutex<Option<Result<bool, TrainError>>>> =
+        runs.iter().map(|_| Mutex::new(None)).collect();
+    let work = || loop {
+        let i = next.fetch_add(1, Ordering::SeqCst);
+        if i >= runs.len() || failed.load(Ordering::SeqCst) {
+            break;
+        }
+        let (group, run) = runs[i];
+        let outcome = if jobs == 1 {
+            train_one(group, run, threads, on_iteration)
+        } else {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| TrainError::file(&run.dir, format!("thread pool: {e}")))
+                .and_then(|pool| pool.install(|| train_one(group, run, threads, on_iteration)))
+        };
+        if outcome.is_err() {
+            failed.store(true, Ordering::SeqCst);
+        }
+        *outcomes[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
+    };
+    if jobs == 1 {
+        work();
+    } else {
+        std::thread::scope(|s| {
+            for _ in 0..jobs.min(runs.len()) {
+                s.spawn(work);
+            }
+        });
+    }
+    let mut fresh = Vec::with_capacity(runs.len());
+    for outcome in outcomes {
+        match outcome.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            Some(Ok(f)) => fresh.push(f),
+            Some(Err(e)) => return Err(e),
+            // Not started because an earlier run failed; that failure is returned above.
+            None => fresh.push(false),
+        }
+    }
+    Ok(fresh)
+}
+
+/// Trains (or resumes, or skips when finished) one run; whether it trained from its start here.
+fn train_one<F>(
+    group: &Group,
+    run: &RunPlan,
+    threads: usize,
+    on_iteration: &Mutex<F>,
+) -> Result<bool, TrainError>
+where
+    F: FnMut(&str, &IterationMetrics) + Send,
+{
+    let mut trainer = if run.dir.join(files::CONFIG).exists() {
+        Trainer::resume(&run.dir, threads)?
+    } else {
+        // Read per run: the trainer keeps its own copies, so these go at once.
+        let expert = Dataset::read(group.expert)?;
+        let pool = Dataset::read(&group.pool)?;
+        Trainer::create(run.cfg.clone(), &run.dir, &expert, &pool, threads)?
+    };
+    let before = trainer.progress.iteration;
+    trainer.run(|row| (on_iteration.lock().unwrap_or_else(|e| e.into_inner()))(&run.label, row))?;
+    Ok(trainer.progress.iteration > before && before == 0)
+}
+
+/// Evaluates each seed's best checkpoint and makes the group's row and mean curve.
+fn table_group(
+    plan: &Plan,
+    group: &Group,
+    peak_mb: f64,
+    say: &impl Fn(&str),
+) -> Result<(ResultRow, MeanCurve), TrainError> {
+    let mut evals = Vec::new();
+    let mut reach = Vec::new();
+    let mut wall = Vec::new();
+    let mut per_seed_curves = Vec::new();
+    for run in &group.runs {
+        let log = MetricsLog::resume(&run.dir.join(files::METRICS), usize::MAX)
+            .map_err(|e| TrainError::file(&run.dir, e))?;
+        let first = log.rows().iter().find(|r| r.p_mean >= 0.9);
+        reach.push(first.map(|r| (r.iteration as f64, r.env_steps as f64)));
+        let secs = log.rows().iter().map(|r| r.secs_total).sum::<f64>();
+        wall.push(secs);
+        per_seed_curves.push(log.rows().iter().map(|r| r.p_mean).collect::<Vec<_>>());
+        let e = evaluate(&run.dir, "best", plan.eval_episodes, plan.threads)?;
+        say(&format!(
+            "{}: best checkpoint P {:.3} AER {:.1} ({secs:.0} s of training)",
+            run.label, e.p_mean, e.aer_mean
+        ));
+        evals.push(e);
+    }
+    let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
+    let aers: Vec<f64> = evals.iter().map(|e| e.aer_mean).collect();
+    let (p_mean, p_std) = crate::algo::steps::mean_std(&ps);
+    let (aer_mean, aer_std) = crate::algo::steps::mean_std(&aers);
+    let reached: Vec<(f64, f64)> = reach.iter().flatten().copied().collect();
+    let all_reached = !reach.is_empty() && reached.len() == reach.len();
+    let refs = evals[0].references;
+    let row = ResultRow {
+        task: group.task.to_string(),
+        method: group.method.to_string(),
+        seeds: evals.len(),
+        p_mean,
+        p_std,
+        p_last: per_seed_curves.iter().filter_map(|c| c.last()).sum::<f64>()
+            / per_seed_curves.len().max(1) as f64,
+        aer_mean,
+        aer_std,
+        expert_return: refs.expert,
+        random_return: refs.random,
+        iterations: group.runs[0].cfg.iterations,
+        iterations_to_p09: all_reached
+            .then(|| reached.iter().map(|r| r.0).sum::<f64>() / reached.len() as f64),
+        env_steps_to_p09: all_reached
+            .then(|| reached.iter().map(|r| r.1).sum::<f64>() / reached.len() as f64),
+        wall_secs: wall.iter().sum::<f64>() / wall.len().max(1) as f64,
+        peak_mb,
+    };
+    let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
+    let mean_curve = (0..len)
+        .map(|i| {
+            let v =
+                per_seed_curves.iter().map(|c| c[i]).sum::<f64>() / per_seed_curves.len() as f64;
+            (i as f64, v)
+        })
+        .collect();
+    Ok((
+        row,
+        (group.task.to_string(), group.method.to_string(), mean_curve),
+    ))
 }
 
 /// Refuses to resume a run whose stored configuration differs from `asked` (e.g. another
@@ -258,6 +420,12 @@ fn write_results(
         "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
         plan.preset
     );
+    if plan.jobs > 1 {
+        md.push_str(&format!(
+            "Runs were trained {} at a time, so the peak memory is the process's over all of them.\n\n",
+            plan.jobs
+        ));
+    }
     md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );

@@ -1,5 +1,6 @@
-//! `cilo reproduce`: finished runs are skipped, and a run directory is never resumed under
-//! settings it was not started with (its results would be reported under the wrong ones).
+//! `cilo reproduce`: finished runs are skipped, a run directory is never resumed under settings
+//! it was not started with (its results would be reported under the wrong ones), runs trained
+//! several at a time are the runs trained one by one, and a run another process holds is refused.
 
 use cilo::data::Layout;
 use cilo::demo::{demo_expert, DEMO_ENV};
@@ -10,6 +11,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
         tasks: vec![DEMO_ENV.to_string()],
         methods: vec!["bc".to_string()],
         seeds: 1,
+        jobs: 1,
         iterations: Some(iterations),
         preset: "paper".to_string(),
         experts: vec![expert],
@@ -27,14 +29,20 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
     }
 }
 
-#[test]
-fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
-    let tmp = tempfile::tempdir().unwrap();
-    let expert = tmp.path().join("expert.npz");
+/// Writes the demo's expert to `dir/expert.npz` and returns that path.
+fn write_demo_expert(dir: &std::path::Path) -> std::path::PathBuf {
+    let expert = dir.join("expert.npz");
     demo_expert(0)
         .unwrap()
         .write(&expert, Layout::Experts)
         .unwrap();
+    expert
+}
+
+#[test]
+fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
     let out = tmp.path().join("out");
     let rows = reproduce(&plan(expert.clone(), 1), &out, |_| {}, |_, _| {}).unwrap();
     assert_eq!(rows.len(), 1);
@@ -59,4 +67,110 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
         msg.contains("iterations = 1") && msg.contains("iterations = 2") && msg.contains("seed0"),
         "{msg}"
     );
+}
+
+/// Every file of every run's last checkpoint, by path under `out`.
+fn checkpoints(out: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    for method in ["bc", "cilo"] {
+        for seed in 0..2 {
+            let dir = out
+                .join("runs")
+                .join(DEMO_ENV)
+                .join(method)
+                .join(format!("seed{seed}"))
+                .join("checkpoints/last");
+            let dir = std::fs::canonicalize(&dir).unwrap();
+            let mut names: Vec<_> = std::fs::read_dir(&dir)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .collect();
+            names.sort();
+            for name in names {
+                let bytes = std::fs::read(dir.join(&name)).unwrap();
+                files.push((format!("{method}/seed{seed}/{name}"), bytes));
+            }
+        }
+    }
+    files
+}
+
+#[test]
+fn runs_trained_two_at_a_time_are_the_runs_trained_one_by_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let both = |jobs: usize| {
+        let mut p = plan(expert.clone(), 2);
+        p.methods = vec!["bc".into(), "cilo".into()];
+        p.seeds = 2;
+        p.jobs = jobs;
+        p.overrides.extend(
+            [
+                "m.hidden=16",
+                "d.batch=2",
+                "random_pool.from_expert_states=200",
+            ]
+            .map(String::from),
+        );
+        p
+    };
+    let one = tmp.path().join("one-by-one");
+    let two = tmp.path().join("two-at-a-time");
+    let rows_one = reproduce(&both(1), &one, |_| {}, |_, _| {}).unwrap();
+    let mut reported = 0;
+    let rows_two = reproduce(&both(2), &two, |_| {}, |_, _| reported += 1).unwrap();
+    // 2 methods x 2 seeds x 2 iterations, each reported once.
+    assert_eq!(reported, 8);
+    let figures = |rows: &[cilo::reproduce::ResultRow]| {
+        rows.iter()
+            .map(|r| {
+                (
+                    r.task.clone(),
+                    r.method.clone(),
+                    r.p_mean,
+                    r.p_std,
+                    r.aer_mean,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(figures(&rows_one), figures(&rows_two));
+    let (a, b) = (checkpoints(&one), checkpoints(&two));
+    assert!(a.len() >= 8, "{} checkpoint files", a.len());
+    for ((name_a, bytes_a), (name_b, bytes_b)) in a.iter().zip(&b) {
+        assert_eq!(name_a, name_b);
+        assert!(
+            bytes_a == bytes_b,
+            "{name_a} differs between one and two jobs"
+        );
+    }
+    let md = std::fs::read_to_string(two.join("results.md")).unwrap();
+    assert!(md.contains("trained 2 at a time"), "{md}");
+    // No lock is left behind.
+    assert!(!one
+        .join("runs")
+        .join(DEMO_ENV)
+        .join("bc/seed0/train.lock")
+        .exists());
+}
+
+#[test]
+fn a_run_another_process_trains_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let out = tmp.path().join("out");
+    reproduce(&plan(expert.clone(), 1), &out, |_| {}, |_, _| {}).unwrap();
+    let run = out.join("runs").join(DEMO_ENV).join("bc/seed0");
+    let metrics = std::fs::read(run.join("metrics.csv")).unwrap();
+    // A live process (this one) holds the run's lock.
+    std::fs::write(run.join("train.lock"), format!("{}\n", std::process::id())).unwrap();
+    let e = cilo::algo::Trainer::resume(&run, 1)
+        .err()
+        .expect("a held run must be refused");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("train.lock") && msg.contains(&format!("process {}", std::process::id())),
+        "{msg}"
+    );
+    assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), metrics);
 }

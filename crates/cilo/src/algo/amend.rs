@@ -37,6 +37,8 @@ pub fn amend_run(
     overrides: &[String],
 ) -> Result<Vec<(String, String, String)>, TrainError> {
     let (cfg, _, _, _) = open_run(dir)?;
+    // Not while another process trains the run: it would go on with the old settings.
+    let _lock = crate::run::lock::RunLock::acquire(dir)?;
     let amended = cfg.with_overrides(overrides)?;
     let changes = cfg.changes_to(&amended);
     let path = dir.display().to_string();

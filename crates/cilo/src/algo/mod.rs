@@ -92,6 +92,9 @@ pub enum TrainError {
     /// The plot could not be drawn.
     #[error("plot: {0}")]
     Plot(String),
+    /// Another process is training the run.
+    #[error(transparent)]
+    Locked(#[from] crate::run::lock::LockError),
 }
 
 impl TrainError {

@@ -13,6 +13,7 @@ use super::TrainError;
 use crate::config::{Config, DiscriminatorArch, Loss as CfgLoss, Method};
 use crate::data::{Dataset, Layout};
 use crate::nn::{AdamConfig, Loss, Model, NetConfig, StateStorage, TrainConfig};
+use crate::run::lock::RunLock;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 use crate::run::tensorboard::EventWriter;
@@ -56,6 +57,8 @@ pub struct Trainer {
     pub bounds: (Vec<f64>, Vec<f64>),
     log: MetricsLog,
     events: EventWriter,
+    /// Held while the trainer exists: no other trainer writes this run.
+    _lock: RunLock,
 }
 
 /// Files of a run directory.
@@ -102,6 +105,7 @@ impl Trainer {
         }
         std::fs::create_dir_all(dir.join(files::CHECKPOINTS))
             .map_err(|e| TrainError::file(dir, e))?;
+        let lock = RunLock::acquire(dir)?;
         let probe = envs::make(&cfg.env)?;
         expert.validate_dims(probe.obs_dim(), probe.action_dim())?;
         random.validate_dims(probe.obs_dim(), probe.action_dim())?;
@@ -115,11 +119,19 @@ impl Trainer {
         )?;
         let log =
             MetricsLog::create(&dir.join(files::METRICS)).map_err(|e| TrainError::file(dir, e))?;
-        Self::assemble(cfg, dir, expert, random, refs, log, threads, None)
+        Self::assemble(cfg, dir, expert, random, refs, log, threads, None, lock)
     }
 
     /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
+    /// Refused while another process trains it.
     pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
+        if !dir.join(files::CONFIG).exists() {
+            return Err(TrainError::file(
+                &dir.join(files::CONFIG),
+                "no such file: not a run directory (start a run with `cilo train --out DIR`)",
+            ));
+        }
+        let lock = RunLock::acquire(dir)?;
         let (cfg, expert, random, refs) = open_run(dir)?;
         let last = state::resolve(&dir.join(files::CHECKPOINTS).join("last"));
         let done = iterations_done(last.as_deref())?;
@@ -134,6 +146,7 @@ impl Trainer {
             log,
             threads,
             last.as_deref(),
+            lock,
         )
     }
 
@@ -147,6 +160,7 @@ impl Trainer {
         log: MetricsLog,
         threads: usize,
         checkpoint: Option<&Path>,
+        lock: RunLock,
     ) -> Result<Trainer, TrainError> {
         let venv = VecEnv::new(&cfg.env, cfg.rollout_episodes, threads.max(1))?;
         let (d, a) = (venv.obs_dim(), venv.action_dim());
@@ -226,6 +240,7 @@ impl Trainer {
             bounds,
             log,
             events,
+            _lock: lock,
         })
     }
 

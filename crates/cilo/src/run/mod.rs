@@ -1,6 +1,8 @@
-//! What a run leaves on disk: its metrics log, TensorBoard events, plots, atomic writes.
+//! What a run leaves on disk: its metrics log, TensorBoard events, plots, atomic writes, and the
+//! lock that keeps one trainer per run directory.
 
 pub mod atomic;
+pub mod lock;
 pub mod metrics_log;
 pub mod plot;
 pub mod tensorboard;

@@ -24,7 +24,7 @@ pub struct Args {
     /// Iterations per run (default: the preset's, 1000).
     #[arg(long)]
     iterations: Option<usize>,
-    /// Preset.
+    /// Preset: `paper`, `scripts` or `states` (see `cilo train --help`).
     #[arg(long, default_value = "paper")]
     preset: String,
     /// Directory with one expert file per task, named `TASK_*.npz` (e.g. `Hopper-v5_trpo.npz`).
@@ -36,9 +36,13 @@ pub struct Args {
     /// `key=value` overrides for every run (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
-    /// Worker threads (default: all cores).
+    /// Worker threads of each run (default: the cores divided among the jobs, at least 1).
     #[arg(long)]
     threads: Option<usize>,
+    /// Runs trained at once, each with its own `--threads` workers. Every run computes what it
+    /// would alone; only the wall time changes.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
     /// Output directory (re-running skips finished runs and resumes interrupted ones).
     #[arg(long)]
     out: PathBuf,
@@ -46,8 +50,21 @@ pub struct Args {
 
 /// Runs `cilo reproduce`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    super::init_threads(args.threads)?;
-    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    anyhow::ensure!(
+        args.jobs >= 1,
+        "--jobs must be at least 1, got {}",
+        args.jobs
+    );
+    let threads = match args.threads {
+        Some(t) => Some(t),
+        None if args.jobs > 1 => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            Some((cores / args.jobs).max(1))
+        }
+        None => None,
+    };
+    super::init_threads(threads)?;
+    let threads = threads.unwrap_or_else(rayon::current_num_threads);
     let experts = args
         .tasks
         .iter()
@@ -62,6 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         experts,
         eval_episodes: args.episodes,
         threads,
+        jobs: args.jobs,
         overrides: args.set,
     };
     let rows = reproduce(
