@@ -149,24 +149,16 @@ pub fn reproduce(
     let mut rows = Vec::new();
     let mut curves: Curves = Vec::new();
     let jobs = plan.jobs.max(1);
-    if jobs == 1 {
-        for group in &groups {
-            reset_peak_rss();
-            let runs: Vec<(&Group, &RunPlan)> = group.runs.iter().map(|r| (group, r)).collect();
-            let fresh = train_runs(&runs, 1, plan.threads, &on_iteration)?;
-            let peak = if fresh.iter().all(|&f| f) {
-                peak_rss_mb()
-            } else {
-                f64::NAN
-            };
-            let (row, curve) = table_group(plan, group, peak, &say)?;
-            rows.push(row);
-            curves.push(curve);
-            write_results(out, plan, &rows, &curves)?;
-        }
+    // One job: each group is trained and tabled before the next, so its peak memory is its own.
+    // Several: all runs are trained together, and share one peak.
+    let batches: Vec<&[Group]> = if jobs == 1 {
+        groups.chunks(1).collect()
     } else {
+        vec![&groups[..]]
+    };
+    for batch in batches {
         reset_peak_rss();
-        let runs: Vec<(&Group, &RunPlan)> = groups
+        let runs: Vec<(&Group, &RunPlan)> = batch
             .iter()
             .flat_map(|g| g.runs.iter().map(move |r| (g, r)))
             .collect();
@@ -176,7 +168,7 @@ pub fn reproduce(
         } else {
             f64::NAN
         };
-        for group in &groups {
+        for group in batch {
             let (row, curve) = table_group(plan, group, peak, &say)?;
             rows.push(row);
             curves.push(curve);

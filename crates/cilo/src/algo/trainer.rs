@@ -125,14 +125,9 @@ impl Trainer {
     /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
     /// Refused while another process trains it.
     pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
-        if !dir.join(files::CONFIG).exists() {
-            return Err(TrainError::file(
-                &dir.join(files::CONFIG),
-                "no such file: not a run directory (start a run with `cilo train --out DIR`)",
-            ));
-        }
-        let lock = RunLock::acquire(dir)?;
+        // Read first (which fails on a directory that holds no run), then locked before any write.
         let (cfg, expert, random, refs) = open_run(dir)?;
+        let lock = RunLock::acquire(dir)?;
         let last = state::resolve(&dir.join(files::CHECKPOINTS).join("last"));
         let done = iterations_done(last.as_deref())?;
         let log = MetricsLog::resume(&dir.join(files::METRICS), done)
