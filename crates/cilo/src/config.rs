@@ -255,6 +255,36 @@ fn default_top_fraction() -> f64 {
     0.2
 }
 
+/// An option beyond the paper: each iteration, M's labels of the expert's transitions are
+/// replayed from the expert's own states (the simulator is set to `s_t`, the label plus noise
+/// applied for one step), and the transitions that result join `I_s`. Their actions are the ones
+/// really applied, so where M's label is wrong the transition shows M what its label does there.
+/// Like `random_pool.from_expert_states`, it needs a simulator that can be set to a state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertReplayConfig {
+    /// Expert transitions replayed per iteration, drawn uniformly; 0 (the default) turns it off.
+    #[serde(default)]
+    pub transitions: usize,
+    /// Standard deviation of the Gaussian noise added to each label, as a fraction of the action
+    /// box's half-width; the action is then clipped to the box.
+    #[serde(default = "default_replay_noise")]
+    pub noise: f64,
+}
+
+impl Default for ExpertReplayConfig {
+    fn default() -> Self {
+        ExpertReplayConfig {
+            transitions: 0,
+            noise: default_replay_noise(),
+        }
+    }
+}
+
+fn default_replay_noise() -> f64 {
+    0.1
+}
+
 /// A fully resolved configuration of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -287,6 +317,9 @@ pub struct Config {
     pub d: DiscriminatorConfig,
     /// Growth of `I_s`.
     pub admission: AdmissionConfig,
+    /// M's labels replayed from the expert's states (off by default).
+    #[serde(default)]
+    pub expert_replay: ExpertReplayConfig,
 }
 
 impl Config {
@@ -468,6 +501,7 @@ impl Config {
             ),
             ("admission.fraction", self.admission.fraction, 0.0, 1.0),
             ("pi.average", self.pi.average, 0.0, 0.999),
+            ("expert_replay.noise", self.expert_replay.noise, 0.0, 10.0),
             (
                 "random_pool.from_expert_action_scale",
                 self.random_pool.from_expert_action_scale,

@@ -1,7 +1,9 @@
-//! `random_pool.from_expert_states`: random bursts that start from the expert's own states.
+//! `random_pool.from_expert_states`: random bursts that start from the expert's own states;
+//! `expert_replay`: M's labels replayed from them.
 
-use cilo::algo::expert_starts::explore_from_expert_states;
+use cilo::algo::expert_starts::{explore_from_expert_states, replay_labels};
 use cilo::algo::rng_for;
+use cilo::algo::trainer::dataset_transitions;
 use cilo::demo::{demo_expert, DEMO_ENV};
 
 #[test]
@@ -60,4 +62,76 @@ fn an_observation_that_is_not_the_state_is_refused() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("from_expert_states"), "{e}");
+}
+
+#[test]
+fn replaying_the_expert_s_own_actions_lands_on_its_next_states() {
+    let expert = demo_expert(0).unwrap();
+    let pairs = dataset_transitions(&expert, 0..expert.len());
+    let (d, a) = (pairs.obs_dim, pairs.act_dim);
+    // The true actions as labels, without noise: each replay is the expert's own transition
+    // (up to the f32 rounding of the stored states).
+    let t = replay_labels(
+        DEMO_ENV,
+        &pairs,
+        &pairs.actions,
+        300,
+        0.0,
+        &mut rng_for(3, 0, 5),
+    )
+    .unwrap();
+    assert_eq!(t.len(), 300);
+    for k in 0..t.len() {
+        let s = &t.states[k * d..(k + 1) * d];
+        let i = (0..pairs.len())
+            .find(|&i| &pairs.states[i * d..(i + 1) * d] == s)
+            .expect("every replay starts at an expert state");
+        assert_eq!(
+            &t.actions[k * a..(k + 1) * a],
+            &pairs.actions[i * a..(i + 1) * a]
+        );
+        for (x, y) in t.next_states[k * d..(k + 1) * d]
+            .iter()
+            .zip(&pairs.next_states[i * d..(i + 1) * d])
+        {
+            assert!(
+                (x - y).abs() < 1e-4,
+                "replay {k}: next state {x} against the expert's {y}"
+            );
+        }
+    }
+    // With noise the actions move off the labels but stay in the box; the same seed repeats.
+    let noisy = replay_labels(
+        DEMO_ENV,
+        &pairs,
+        &pairs.actions,
+        300,
+        0.5,
+        &mut rng_for(3, 0, 5),
+    )
+    .unwrap();
+    assert_ne!(noisy.actions, t.actions);
+    assert!(noisy.actions.iter().all(|x| (-3.0..=3.0).contains(x)));
+    let again = replay_labels(
+        DEMO_ENV,
+        &pairs,
+        &pairs.actions,
+        300,
+        0.5,
+        &mut rng_for(3, 0, 5),
+    )
+    .unwrap();
+    assert_eq!(noisy, again);
+    // Ant's observation with contact forces is not its state: refused, naming the option.
+    let e = replay_labels(
+        "Ant-v5",
+        &pairs,
+        &pairs.actions,
+        1,
+        0.0,
+        &mut rng_for(0, 0, 0),
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("expert_replay"), "{e}");
 }

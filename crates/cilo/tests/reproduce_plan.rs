@@ -55,9 +55,14 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
     );
 
     // The same plan again: nothing is trained (no new iteration is reported).
+    let events = event_files(&out);
+    assert_eq!(events.len(), 1);
     let mut trained = 0;
     reproduce(&plan(expert.clone(), 1), &out, |_| {}, |_, _| trained += 1).unwrap();
     assert_eq!(trained, 0);
+    // ... and the run, reopened to find it finished, got no new TensorBoard file nor any frame
+    // appended to its one file.
+    assert_eq!(event_files(&out), events);
 
     // Another iteration count on the same directory: refused, naming both settings.
     let e = reproduce(&plan(expert, 2), &out, |_| {}, |_, _| {})
@@ -67,6 +72,25 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
         msg.contains("iterations = 1") && msg.contains("iterations = 2") && msg.contains("seed0"),
         "{msg}"
     );
+}
+
+/// The TensorBoard event files under `dir`, at any depth, with their contents, by path.
+fn event_files(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            found.extend(event_files(&p));
+        } else if p
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("events.out.tfevents."))
+        {
+            let bytes = std::fs::read(&p).unwrap();
+            found.push((p, bytes));
+        }
+    }
+    found.sort();
+    found
 }
 
 /// Every file of every run's last checkpoint, by path under `out`.

@@ -54,6 +54,15 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         "{weighted} against {}",
         r.mae
     );
+    // Replayed from the expert's states, the expert's own actions land on its next states, and
+    // M's labels (which reach expert level here) land near them.
+    let floor = r.replay_state_error_expert.unwrap();
+    let replayed = r.replay_state_error.unwrap();
+    assert!(floor < 1e-4, "the expert's own actions replayed: {floor}");
+    assert!(
+        replayed > floor && replayed < 0.5,
+        "M's labels replayed: {replayed}"
+    );
     // Trained towards uniform-random actions instead of M's labels: same loop, no learning.
     let broken = run(
         &tmp.path().join("broken"),
@@ -109,6 +118,30 @@ fn a_run_averaging_pi_resumes_exactly_and_acts_with_the_average() {
     // And evaluation reads it.
     let e = evaluate(&dir, "last", 2, 1).unwrap();
     assert!(e.p_mean.is_finite());
+}
+
+#[test]
+fn replayed_labels_join_i_s_count_as_env_steps_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.expert_replay.transitions = 50;
+    resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    // Iteration 0 with and without replays is the same up to its last step, which adds the 50
+    // replayed transitions to I_s (and their 50 steps to the count).
+    let (expert, random) = data();
+    let first_row = |name: &str, cfg: Config| {
+        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run_for(1, |row| rows.push(row.clone())).unwrap();
+        rows.remove(0)
+    };
+    let with = first_row("with", cfg.clone());
+    cfg.expert_replay.transitions = 0;
+    let without = first_row("without", cfg);
+    assert_eq!(with.p_mean, without.p_mean);
+    assert_eq!(with.admitted, without.admitted);
+    assert_eq!(with.is_size, without.is_size + 50);
+    assert_eq!(with.env_steps, without.env_steps + 50);
 }
 
 /// Runs `cfg` in `tmp` straight through and interrupted after two iterations, then checks that

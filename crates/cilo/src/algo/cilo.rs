@@ -8,6 +8,9 @@
 //! | `cilo-no-d`   | yes      | yes             | no    | every episode    |
 //! | `bco`         | yes      | no              | no    | every episode    |
 //! | `bc`          | no: pi clones the expert's actions, nothing grows         |
+//!
+//! With `expert_replay` (an option beyond the paper), every method but `bc` also grows I_s with
+//! M's labels replayed from the expert's states.
 
 use std::time::Instant;
 
@@ -23,6 +26,7 @@ const RNG_M: u64 = 1;
 const RNG_PI: u64 = 2;
 const RNG_D: u64 = 3;
 const RNG_DROPOUT: u64 = 4;
+const RNG_REPLAY: u64 = 5;
 
 impl Trainer {
     /// Runs iteration `self.progress.iteration` and returns its figures.
@@ -170,6 +174,24 @@ impl Trainer {
                 );
                 row.admitted += 1;
             }
+        }
+        // An option beyond the paper: M's labels replayed from the expert's states join I_s.
+        if method != Method::Bc && cfg.expert_replay.transitions > 0 {
+            let replayed = super::expert_starts::replay_labels(
+                &cfg.env,
+                &self.expert,
+                &labels,
+                cfg.expert_replay.transitions,
+                cfg.expert_replay.noise,
+                &mut rng_for(seed, it, RNG_REPLAY),
+            )?;
+            steps::grow_with(
+                &mut self.agent.train,
+                &mut self.agent.val,
+                &replayed,
+                cfg.admission.train_fraction,
+            );
+            row.env_steps += replayed.len() as u64;
         }
         steps::cap(
             &mut self.agent.train,

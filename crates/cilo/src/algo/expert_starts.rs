@@ -6,13 +6,65 @@
 //! transitions badly. Started from an expert state, a few random actions show M what the
 //! actions do *there*. This uses the simulator's ability to set a state, which a real robot
 //! lacks; it uses no expert action.
+//!
+//! The same simulator also replays M's labels of the expert's transitions from the expert's
+//! states (`expert_replay`): where a label is wrong, the state it leads to is not the expert's
+//! next state, and the transition teaches M what that label does there.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 use super::transitions::Transitions;
 use super::TrainError;
 use crate::data::Dataset;
+
+/// An environment that can be put in any of the expert's states.
+struct StateSetter {
+    env: Box<dyn envs::Env>,
+    /// Leading qpos coordinates the observation leaves out (x, and y for Swimmer and Ant).
+    skipped: usize,
+    qpos: Vec<f64>,
+}
+
+impl StateSetter {
+    /// `spec`'s environment, checked to observe (qpos without its first entries, qvel) with
+    /// `obs_dim` dimensions; `option` names the setting that asked for it in the error.
+    fn new(spec: &str, obs_dim: usize, option: &str) -> Result<StateSetter, TrainError> {
+        let env = envs::make(spec)?;
+        let (nq, nv, d) = (env.nq(), env.nv(), env.obs_dim());
+        // True of every task here except Ant with contact forces in its observation.
+        let skipped = (nq + nv)
+            .checked_sub(d)
+            .filter(|&k| k <= 2 && d == obs_dim)
+            .ok_or_else(|| {
+                TrainError::Corrupt(format!(
+                    "{option}: {spec}'s {d}-dim observation is not (qpos, qvel) with nq = {nq}, \
+                     nv = {nv}; this option does not apply to it"
+                ))
+            })?;
+        Ok(StateSetter {
+            env,
+            skipped,
+            qpos: vec![0.0; nq],
+        })
+    }
+
+    /// Sets the simulator to the observed state `s` and returns the observation there. The
+    /// skipped coordinates do not enter the dynamics, so they are set to 0.
+    fn set(&mut self, s: &[f64]) -> Result<Vec<f64>, TrainError> {
+        let nq = self.qpos.len();
+        let k = self.skipped;
+        self.qpos[k..].copy_from_slice(&s[..nq - k]);
+        Ok(self.env.reset_to_state(&self.qpos, &s[nq - k..])?)
+    }
+
+    /// The action box.
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let space = self.env.action_space();
+        (space.low.clone(), space.high.clone())
+    }
+}
 
 /// Explores `transitions` random-action transitions in `spec`, each burst of at most `horizon`
 /// steps starting from an expert state drawn uniformly (and ending early at termination).
@@ -26,30 +78,11 @@ pub fn explore_from_expert_states(
     action_scale: f64,
     rng: &mut ChaCha8Rng,
 ) -> Result<Transitions, TrainError> {
-    let mut env = envs::make(spec)?;
-    let (nq, nv, d) = (env.nq(), env.nv(), env.obs_dim());
-    // The observation must be (qpos without its first `skipped` entries, qvel): true of every
-    // task here except Ant with contact forces in its observation.
-    let skipped = (nq + nv)
-        .checked_sub(d)
-        .filter(|&k| k <= 2 && d == expert.obs_dim)
-        .ok_or_else(|| {
-            TrainError::Corrupt(format!(
-                "random_pool.from_expert_states: {spec}'s {d}-dim observation is not \
-                 (qpos, qvel) with nq = {nq}, nv = {nv}; this option does not apply to it"
-            ))
-        })?;
-    let (low, high) = (
-        env.action_space().low.clone(),
-        env.action_space().high.clone(),
-    );
-    let mut out = Transitions::new(d, low.len());
-    let mut qpos = vec![0.0; nq];
+    let mut sim = StateSetter::new(spec, expert.obs_dim, "random_pool.from_expert_states")?;
+    let (low, high) = sim.bounds();
+    let mut out = Transitions::new(expert.obs_dim, low.len());
     while out.len() < transitions {
-        let s = expert.state(rng.random_range(0..expert.len()));
-        // The skipped coordinates (x, and y for Swimmer and Ant) do not enter the dynamics.
-        qpos[skipped..].copy_from_slice(&s[..nq - skipped]);
-        let mut obs = env.reset_to_state(&qpos, &s[nq - skipped..])?;
+        let mut obs = sim.set(expert.state(rng.random_range(0..expert.len())))?;
         for _ in 0..horizon.max(1) {
             let a: Vec<f64> = low
                 .iter()
@@ -62,7 +95,7 @@ pub fn explore_from_expert_states(
                     rng.random_range(c - r..=c + r).clamp(l, h)
                 })
                 .collect();
-            let step = env.step(&a)?;
+            let step = sim.env.step(&a)?;
             out.push(&obs, &a, &step.obs);
             if step.terminated || out.len() >= transitions {
                 break;
@@ -71,4 +104,69 @@ pub fn explore_from_expert_states(
         }
     }
     Ok(out)
+}
+
+/// Replays M's `labels` of the expert's `pairs` from the expert's own states: `transitions`
+/// pairs drawn uniformly, each by setting the simulator to its `s_t` and stepping once with
+/// the label plus `Normal(0, noise * half-width)`, clipped to the box. Returns the transitions
+/// `(s_t, action applied, s')` (`expert_replay`).
+pub fn replay_labels(
+    spec: &str,
+    pairs: &Transitions,
+    labels: &[f32],
+    transitions: usize,
+    noise: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<Transitions, TrainError> {
+    let (d, a) = (pairs.obs_dim, pairs.act_dim);
+    let mut sim = StateSetter::new(spec, d, "expert_replay")?;
+    let (low, high) = sim.bounds();
+    let mut out = Transitions::new(d, a);
+    if pairs.is_empty() {
+        return Ok(out);
+    }
+    let mut s = vec![0.0f64; d];
+    for _ in 0..transitions {
+        let i = rng.random_range(0..pairs.len());
+        for (x, &v) in s.iter_mut().zip(&pairs.states[i * d..(i + 1) * d]) {
+            *x = f64::from(v);
+        }
+        let obs = sim.set(&s)?;
+        let action: Vec<f64> = (0..a)
+            .map(|j| {
+                let half = (high[j] - low[j]) / 2.0;
+                let z: f64 = rng.sample(StandardNormal);
+                (f64::from(labels[i * a + j]) + noise * half * z).clamp(low[j], high[j])
+            })
+            .collect();
+        let step = sim.env.step(&action)?;
+        out.push(&obs, &action, &step.obs);
+    }
+    Ok(out)
+}
+
+/// Steps once from each of the expert's states `pairs.states` with the matching row of
+/// `actions` (clipped to the box) and returns the states reached, `(n, d)`: what those actions
+/// do where the expert was. Replaying the expert's own actions gives back its next states.
+pub fn replay_actions(
+    spec: &str,
+    pairs: &Transitions,
+    actions: &[f32],
+) -> Result<Vec<f64>, TrainError> {
+    let (d, a) = (pairs.obs_dim, pairs.act_dim);
+    let mut sim = StateSetter::new(spec, d, "replaying actions from the expert's states")?;
+    let (low, high) = sim.bounds();
+    let mut reached = Vec::with_capacity(pairs.len() * d);
+    let mut s = vec![0.0f64; d];
+    for i in 0..pairs.len() {
+        for (x, &v) in s.iter_mut().zip(&pairs.states[i * d..(i + 1) * d]) {
+            *x = f64::from(v);
+        }
+        sim.set(&s)?;
+        let action: Vec<f64> = (0..a)
+            .map(|j| f64::from(actions[i * a + j]).clamp(low[j], high[j]))
+            .collect();
+        reached.extend(sim.env.step(&action)?.obs);
+    }
+    Ok(reached)
 }

@@ -1,11 +1,13 @@
 //! `cilo eval --labels`: how well a run's inverse model M labels the expert's transitions, and
-//! where it labels them worst. A diagnostic: CILO itself never reads the expert's actions.
+//! where it labels them worst, and what its labels do when replayed from the expert's states. A
+//! diagnostic: CILO itself never reads the expert's actions.
 
 use std::path::Path;
 
 use serde::Serialize;
 
 use super::eval::checkpoint_dir;
+use super::expert_starts::replay_actions;
 use super::state;
 use super::steps::label_expert;
 use super::trainer::{build_inverse_model, dataset_transitions, open_run};
@@ -41,6 +43,15 @@ pub struct LabelReport {
     pub mae_launch: f64,
     /// Over the remaining steps.
     pub mae_after_launch: f64,
+    /// M's labels replayed from the expert's states (one step each, the simulator set to `s_t`):
+    /// the mean absolute difference between the state reached and the expert's `s_{t+1}`, per
+    /// state entry, in units of the run's state standard deviations. An action M gets wrong
+    /// without changing where it leads costs nothing here. `None` where the observation is not
+    /// the simulator's state (Ant with contact forces).
+    pub replay_state_error: Option<f64>,
+    /// The same with the expert's own actions: the floor that the rounding of the stored states
+    /// leaves (about 0).
+    pub replay_state_error_expert: Option<f64>,
 }
 
 /// Labels the expert transitions of the run in `dir` with the M of its `which` checkpoint and
@@ -98,6 +109,23 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
             }
         }
     }
+    let replay_error = |actions: &[f32]| -> Result<Option<f64>, TrainError> {
+        let reached = match replay_actions(&cfg.env, &pairs, actions) {
+            Ok(r) => r,
+            // The observation is not the state: nothing to replay.
+            Err(TrainError::Corrupt(_)) => return Ok(None),
+            Err(e) => return Err(e),
+        };
+        let sum: f64 = reached
+            .chunks_exact(d)
+            .zip(pairs.next_states.chunks_exact(d))
+            .flat_map(|(r, n)| r.iter().zip(n).zip(&norm.std))
+            .map(|((&r, &n), &sd)| (r - f64::from(n)).abs() / f64::from(sd))
+            .sum();
+        Ok(Some(sum / (pairs.len() * d).max(1) as f64))
+    };
+    let replay_state_error = replay_error(&labels)?;
+    let replay_state_error_expert = replay_error(&pairs.actions)?;
     let entries = labels.len().max(1);
     let total: f64 = per_dim.iter().map(|p| p.0).sum();
     Ok(LabelReport {
@@ -116,5 +144,7 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
         },
         mae_launch: mean(launch),
         mae_after_launch: mean(after),
+        replay_state_error,
+        replay_state_error_expert,
     })
 }

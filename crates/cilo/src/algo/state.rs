@@ -47,7 +47,7 @@ pub struct Progress {
     pub iteration: usize,
     /// Best mean P so far, and the iteration that reached it.
     pub best_p: Option<(f64, usize)>,
-    /// Environment steps so far (random pool included).
+    /// Environment steps so far (random pool, bursts from the expert's states and replays included).
     pub env_steps: u64,
 }
 

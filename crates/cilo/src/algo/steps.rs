@@ -303,6 +303,26 @@ pub fn grow(
     val.push_path(&episode.states, &episode.actions, cut..episode.len);
 }
 
+/// Adds the transitions `t` to `I_s`: the first `round(len * train_fraction)` to the training
+/// split, the rest to the validation split.
+pub fn grow_with(
+    train: &mut Transitions,
+    val: &mut Transitions,
+    t: &Transitions,
+    train_fraction: f64,
+) {
+    let cut = ((t.len() as f64) * train_fraction).round() as usize;
+    let (d, a) = (t.obs_dim, t.act_dim);
+    for (part, rows) in [(train, 0..cut), (val, cut..t.len())] {
+        part.states
+            .extend_from_slice(&t.states[rows.start * d..rows.end * d]);
+        part.actions
+            .extend_from_slice(&t.actions[rows.start * a..rows.end * a]);
+        part.next_states
+            .extend_from_slice(&t.next_states[rows.start * d..rows.end * d]);
+    }
+}
+
 /// Keeps `I_s` within `capacity` transitions (0: no limit) by dropping the oldest: the training
 /// split keeps `round(capacity * train_fraction)`, the validation split the rest.
 pub fn cap(train: &mut Transitions, val: &mut Transitions, capacity: usize, train_fraction: f64) {

@@ -214,12 +214,12 @@ impl Trainer {
                 },
                 fitted(),
                 Progress {
-                    env_steps: random.len() as u64,
+                    env_steps: (random.len() + extra) as u64,
                     ..Default::default()
                 },
             ),
         };
-        let events = EventWriter::create(dir).map_err(|e| TrainError::file(dir, e))?;
+        let events = EventWriter::new(dir);
         Ok(Trainer {
             cfg,
             dir: dir.to_path_buf(),

@@ -38,7 +38,8 @@ pub struct IterationMetrics {
     pub admitted: usize,
     /// Transitions in `I_s` after this iteration.
     pub is_size: usize,
-    /// Environment steps taken by the run so far (random pool included).
+    /// Environment steps taken by the run so far: the random pool, the bursts from the expert's
+    /// states and the replays of M's labels included.
     pub env_steps: u64,
     /// Seconds spent training M.
     pub secs_m: f64,

@@ -11,28 +11,28 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Appends scalar summaries to one TensorBoard event file.
+///
+/// The file is created with the first summary, not before: a run reopened only to find it has
+/// nothing left to train (a finished run re-tabled by `cilo reproduce`, a refused resume) leaves
+/// no empty event file behind, so TensorBoard shows each session of a run once.
 pub struct EventWriter {
-    file: File,
-    path: PathBuf,
+    dir: PathBuf,
+    open: Option<(File, PathBuf)>,
 }
 
 impl EventWriter {
-    /// Creates `dir/events.out.tfevents.<seconds>.cilo` and writes the file-version event.
-    pub fn create(dir: &Path) -> io::Result<EventWriter> {
-        let now = wall_time();
-        let path = dir.join(format!("events.out.tfevents.{}.cilo", now as u64));
-        let file = OpenOptions::new().create(true).append(true).open(&path)?;
-        let mut w = EventWriter { file, path };
-        let mut event = Vec::new();
-        put_double(&mut event, 1, now);
-        put_bytes(&mut event, 3, b"brain.Event:2");
-        w.write_record(&event)?;
-        Ok(w)
+    /// A writer for `dir/events.out.tfevents.<seconds>.cilo`, the seconds being those of the
+    /// first summary (when the file is created and its file-version event written).
+    pub fn new(dir: &Path) -> EventWriter {
+        EventWriter {
+            dir: dir.to_path_buf(),
+            open: None,
+        }
     }
 
-    /// The file being written.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// The file being written, once the first summary has created it.
+    pub fn path(&self) -> Option<&Path> {
+        self.open.as_ref().map(|(_, path)| path.as_path())
     }
 
     /// Writes one event at `step` holding every `(tag, value)` pair, and flushes it to the file.
@@ -51,19 +51,38 @@ impl EventWriter {
         put_key(&mut event, 2, 0);
         put_varint(&mut event, step as u64);
         put_bytes(&mut event, 5, &summary);
-        self.write_record(&event)?;
-        self.file.flush()
+        let file = self.file()?;
+        write_record(file, &event)?;
+        file.flush()
     }
 
-    fn write_record(&mut self, payload: &[u8]) -> io::Result<()> {
-        let len = (payload.len() as u64).to_le_bytes();
-        let mut frame = Vec::with_capacity(payload.len() + 16);
-        frame.extend_from_slice(&len);
-        frame.extend_from_slice(&masked_crc(&len).to_le_bytes());
-        frame.extend_from_slice(payload);
-        frame.extend_from_slice(&masked_crc(payload).to_le_bytes());
-        self.file.write_all(&frame)
+    /// The open file, created (with its file-version event) on the first call.
+    fn file(&mut self) -> io::Result<&mut File> {
+        if self.open.is_none() {
+            let now = wall_time();
+            let path = self
+                .dir
+                .join(format!("events.out.tfevents.{}.cilo", now as u64));
+            let mut file = OpenOptions::new().create(true).append(true).open(&path)?;
+            let mut event = Vec::new();
+            put_double(&mut event, 1, now);
+            put_bytes(&mut event, 3, b"brain.Event:2");
+            write_record(&mut file, &event)?;
+            self.open = Some((file, path));
+        }
+        Ok(&mut self.open.as_mut().expect("opened above").0)
     }
+}
+
+/// Appends one TFRecord frame holding `payload`.
+fn write_record(file: &mut File, payload: &[u8]) -> io::Result<()> {
+    let len = (payload.len() as u64).to_le_bytes();
+    let mut frame = Vec::with_capacity(payload.len() + 16);
+    frame.extend_from_slice(&len);
+    frame.extend_from_slice(&masked_crc(&len).to_le_bytes());
+    frame.extend_from_slice(payload);
+    frame.extend_from_slice(&masked_crc(payload).to_le_bytes());
+    file.write_all(&frame)
 }
 
 fn wall_time() -> f64 {
@@ -109,10 +128,14 @@ mod tests {
     #[test]
     fn frames_are_well_formed() {
         let dir = std::env::temp_dir().join(format!("cilo-tb-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        let mut w = EventWriter::create(&dir).unwrap();
+        let mut w = EventWriter::new(&dir);
+        // Nothing is written before the first summary.
+        assert!(w.path().is_none());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         w.scalars(3, &[("P", 0.5), ("AER", 12.0)]).unwrap();
-        let bytes = std::fs::read(w.path()).unwrap();
+        let bytes = std::fs::read(w.path().unwrap()).unwrap();
         let mut at = 0;
         let mut frames = 0;
         while at < bytes.len() {

@@ -107,5 +107,11 @@ fn labels(args: &Args) -> anyhow::Result<()> {
         r.mae_launch,
         r.mae_after_launch
     );
+    match (r.replay_state_error, r.replay_state_error_expert) {
+        (Some(m), Some(e)) => println!(
+            "  replayed from the expert's states, the labels reach states {m:.4} state std from its next states (its own actions: {e:.4})"
+        ),
+        _ => println!("  not replayed: the observation is not the simulator's state"),
+    }
     Ok(())
 }
