@@ -732,7 +732,10 @@ mod tests {
         let own: &[(&str, &[&str])] = &[
             ("Hopper-v5", &["random_pool.from_expert_action_scale=1.5"]),
             ("Swimmer-v5", &["random_pool.from_expert_action_scale=3.0"]),
-            ("HalfCheetah-v5", &["pi.repeat=40"]),
+            (
+                "HalfCheetah-v5",
+                &["pi.repeat=40", "expert_replay.transitions=10000"],
+            ),
             ("Ant-v5", &[]),
             ("InvertedPendulum-v5", &[]),
         ];
