@@ -69,17 +69,20 @@ fn replaying_the_expert_s_own_actions_lands_on_its_next_states() {
     let expert = demo_expert(0).unwrap();
     let pairs = dataset_transitions(&expert, 0..expert.len());
     let (d, a) = (pairs.obs_dim, pairs.act_dim);
+    let replay = |noise: f64| {
+        replay_labels(
+            DEMO_ENV,
+            &pairs,
+            &pairs.actions,
+            300,
+            noise,
+            &mut rng_for(3, 0, 5),
+        )
+        .unwrap()
+    };
     // The true actions as labels, without noise: each replay is the expert's own transition
     // (up to the f32 rounding of the stored states).
-    let t = replay_labels(
-        DEMO_ENV,
-        &pairs,
-        &pairs.actions,
-        300,
-        0.0,
-        &mut rng_for(3, 0, 5),
-    )
-    .unwrap();
+    let t = replay(0.0);
     assert_eq!(t.len(), 300);
     for k in 0..t.len() {
         let s = &t.states[k * d..(k + 1) * d];
@@ -101,27 +104,10 @@ fn replaying_the_expert_s_own_actions_lands_on_its_next_states() {
         }
     }
     // With noise the actions move off the labels but stay in the box; the same seed repeats.
-    let noisy = replay_labels(
-        DEMO_ENV,
-        &pairs,
-        &pairs.actions,
-        300,
-        0.5,
-        &mut rng_for(3, 0, 5),
-    )
-    .unwrap();
+    let noisy = replay(0.5);
     assert_ne!(noisy.actions, t.actions);
     assert!(noisy.actions.iter().all(|x| (-3.0..=3.0).contains(x)));
-    let again = replay_labels(
-        DEMO_ENV,
-        &pairs,
-        &pairs.actions,
-        300,
-        0.5,
-        &mut rng_for(3, 0, 5),
-    )
-    .unwrap();
-    assert_eq!(noisy, again);
+    assert_eq!(noisy, replay(0.5));
     // Ant's observation with contact forces is not its state: refused, naming the option.
     let e = replay_labels(
         "Ant-v5",

@@ -28,25 +28,28 @@ struct StateSetter {
 }
 
 impl StateSetter {
-    /// `spec`'s environment, checked to observe (qpos without its first entries, qvel) with
-    /// `obs_dim` dimensions; `option` names the setting that asked for it in the error.
-    fn new(spec: &str, obs_dim: usize, option: &str) -> Result<StateSetter, TrainError> {
+    /// `spec`'s environment, if it observes (qpos without its first entries, qvel) with
+    /// `obs_dim` dimensions, so that an observation can be set as its state; `None` if not.
+    fn try_new(spec: &str, obs_dim: usize) -> Result<Option<StateSetter>, TrainError> {
         let env = envs::make(spec)?;
         let (nq, nv, d) = (env.nq(), env.nv(), env.obs_dim());
         // True of every task here except Ant with contact forces in its observation.
-        let skipped = (nq + nv)
-            .checked_sub(d)
-            .filter(|&k| k <= 2 && d == obs_dim)
-            .ok_or_else(|| {
-                TrainError::Corrupt(format!(
-                    "{option}: {spec}'s {d}-dim observation is not (qpos, qvel) with nq = {nq}, \
-                     nv = {nv}; this option does not apply to it"
-                ))
-            })?;
-        Ok(StateSetter {
+        let skipped = (nq + nv).checked_sub(d).filter(|&k| k <= 2 && d == obs_dim);
+        Ok(skipped.map(|skipped| StateSetter {
             env,
             skipped,
             qpos: vec![0.0; nq],
+        }))
+    }
+
+    /// As [`StateSetter::try_new`], with an error naming `option` (the setting that asked for
+    /// it) where the observation is not the state.
+    fn new(spec: &str, obs_dim: usize, option: &str) -> Result<StateSetter, TrainError> {
+        Self::try_new(spec, obs_dim)?.ok_or_else(|| {
+            TrainError::Corrupt(format!(
+                "{option}: {spec}'s observation is not its (qpos, qvel) state with {obs_dim} \
+                 dimensions; this option does not apply to it"
+            ))
         })
     }
 
@@ -57,6 +60,14 @@ impl StateSetter {
         let k = self.skipped;
         self.qpos[k..].copy_from_slice(&s[..nq - k]);
         Ok(self.env.reset_to_state(&self.qpos, &s[nq - k..])?)
+    }
+
+    /// Sets the simulator to the stored (f32) state `s` and steps once with `action`; returns
+    /// the observation at `s` and the one reached.
+    fn step_from(&mut self, s: &[f32], action: &[f64]) -> Result<(Vec<f64>, Vec<f64>), TrainError> {
+        let state: Vec<f64> = s.iter().map(|&x| f64::from(x)).collect();
+        let obs = self.set(&state)?;
+        Ok((obs, self.env.step(action)?.obs))
     }
 
     /// The action box.
@@ -125,13 +136,8 @@ pub fn replay_labels(
     if pairs.is_empty() {
         return Ok(out);
     }
-    let mut s = vec![0.0f64; d];
     for _ in 0..transitions {
         let i = rng.random_range(0..pairs.len());
-        for (x, &v) in s.iter_mut().zip(&pairs.states[i * d..(i + 1) * d]) {
-            *x = f64::from(v);
-        }
-        let obs = sim.set(&s)?;
         let action: Vec<f64> = (0..a)
             .map(|j| {
                 let half = (high[j] - low[j]) / 2.0;
@@ -139,8 +145,8 @@ pub fn replay_labels(
                 (f64::from(labels[i * a + j]) + noise * half * z).clamp(low[j], high[j])
             })
             .collect();
-        let step = sim.env.step(&action)?;
-        out.push(&obs, &action, &step.obs);
+        let (obs, next) = sim.step_from(&pairs.states[i * d..(i + 1) * d], &action)?;
+        out.push(&obs, &action, &next);
     }
     Ok(out)
 }
@@ -148,25 +154,23 @@ pub fn replay_labels(
 /// Steps once from each of the expert's states `pairs.states` with the matching row of
 /// `actions` (clipped to the box) and returns the states reached, `(n, d)`: what those actions
 /// do where the expert was. Replaying the expert's own actions gives back its next states.
+/// `None` where `spec`'s observation is not its state, so cannot be set.
 pub fn replay_actions(
     spec: &str,
     pairs: &Transitions,
     actions: &[f32],
-) -> Result<Vec<f64>, TrainError> {
+) -> Result<Option<Vec<f64>>, TrainError> {
     let (d, a) = (pairs.obs_dim, pairs.act_dim);
-    let mut sim = StateSetter::new(spec, d, "replaying actions from the expert's states")?;
+    let Some(mut sim) = StateSetter::try_new(spec, d)? else {
+        return Ok(None);
+    };
     let (low, high) = sim.bounds();
     let mut reached = Vec::with_capacity(pairs.len() * d);
-    let mut s = vec![0.0f64; d];
     for i in 0..pairs.len() {
-        for (x, &v) in s.iter_mut().zip(&pairs.states[i * d..(i + 1) * d]) {
-            *x = f64::from(v);
-        }
-        sim.set(&s)?;
         let action: Vec<f64> = (0..a)
             .map(|j| f64::from(actions[i * a + j]).clamp(low[j], high[j]))
             .collect();
-        reached.extend(sim.env.step(&action)?.obs);
+        reached.extend(sim.step_from(&pairs.states[i * d..(i + 1) * d], &action)?.1);
     }
-    Ok(reached)
+    Ok(Some(reached))
 }

@@ -110,11 +110,8 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
         }
     }
     let replay_error = |actions: &[f32]| -> Result<Option<f64>, TrainError> {
-        let reached = match replay_actions(&cfg.env, &pairs, actions) {
-            Ok(r) => r,
-            // The observation is not the state: nothing to replay.
-            Err(TrainError::Corrupt(_)) => return Ok(None),
-            Err(e) => return Err(e),
+        let Some(reached) = replay_actions(&cfg.env, &pairs, actions)? else {
+            return Ok(None);
         };
         let sum: f64 = reached
             .chunks_exact(d)
