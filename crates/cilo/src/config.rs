@@ -305,6 +305,12 @@ pub struct Config {
     pub rollout_episodes: usize,
     /// Episodes of `cilo eval`.
     pub eval_episodes: usize,
+    /// Fresh episodes that check a new best checkpoint (0, the default: the best checkpoint is
+    /// the iteration with the best rollout P, as SPEC.md has it). With N > 0, an iteration whose
+    /// rollout P beats the best so far also plays N episodes on seeds of its own, and it becomes
+    /// the best if P over its rollout and these episodes together does. Training is unchanged.
+    #[serde(default)]
+    pub selection_episodes: usize,
     /// Z-score the networks' inputs with statistics fixed before training.
     pub normalise_states: bool,
     /// The random pool.

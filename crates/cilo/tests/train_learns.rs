@@ -121,6 +121,92 @@ fn a_run_averaging_pi_resumes_exactly_and_acts_with_the_average() {
 }
 
 #[test]
+fn the_best_checkpoint_holds_the_acting_policy_and_m_and_nothing_to_resume_from() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(1);
+    cfg.pi.average = 0.5;
+    let (expert, random) = data();
+    let dir = tmp.path().join("run");
+    let mut t = Trainer::create(cfg, &dir, &expert, &random, 1).unwrap();
+    t.run(|_| {}).unwrap();
+    drop(t);
+    let ckpts = dir.join("checkpoints");
+    let mut names: Vec<String> = std::fs::read_dir(ckpts.join("best"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let want = [
+        "m.json",
+        "m.safetensors",
+        "normaliser.npz",
+        "pi.json",
+        "pi.safetensors",
+        "state.json",
+    ];
+    assert_eq!(names, want);
+    // After one iteration `best` and `last` are the same iteration: the same acting policy, the
+    // same M, the same normaliser and counters. With `pi.average`, `best` holds the acting
+    // weights alone (`last` also has `pi.train.safetensors` to train on from).
+    for file in want {
+        let a = std::fs::read(ckpts.join("best").join(file)).unwrap();
+        let b = std::fs::read(ckpts.join("last").join(file)).unwrap();
+        assert!(a == b, "{file} differs between best and last");
+    }
+    assert!(evaluate(&dir, "best", 2, 1).unwrap().p_mean.is_finite());
+    assert!(label_report(&dir, "best").unwrap().mae.is_finite());
+}
+
+#[test]
+fn fresh_selection_episodes_pick_the_best_checkpoint_without_changing_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let train = |name: &str, selection: usize| {
+        let mut cfg = small_config(3);
+        cfg.selection_episodes = selection;
+        let dir = tmp.path().join(name);
+        let mut t = Trainer::create(cfg, &dir, &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run(|row| rows.push(row.clone())).unwrap();
+        (dir, rows, t.progress.best_p.unwrap())
+    };
+    let (plain, plain_rows, plain_best) = train("plain", 0);
+    let (checked, checked_rows, checked_best) = train("checked", 4);
+    // Training reads none of the fresh episodes: the same figures and the same last checkpoint.
+    let figures = |rows: &[cilo::run::metrics_log::IterationMetrics]| -> Vec<[f64; 4]> {
+        rows.iter()
+            .map(|r| [r.p_mean, r.m_val_error, r.pi_loss, r.env_steps as f64])
+            .collect()
+    };
+    assert_eq!(figures(&plain_rows), figures(&checked_rows));
+    for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
+        let a = std::fs::read(plain.join("checkpoints/last").join(file)).unwrap();
+        let b = std::fs::read(checked.join("checkpoints/last").join(file)).unwrap();
+        assert!(a == b, "{file} differs with selection episodes");
+    }
+    // Without them the best is the best rollout; with them its score pools the rollout's 6
+    // episodes with 4 fresh ones, so it is not a rollout's P, and only an iteration whose
+    // rollout beat the best so far can hold it.
+    let best_rollout = plain_rows
+        .iter()
+        .max_by(|a, b| a.p_mean.total_cmp(&b.p_mean))
+        .unwrap();
+    assert_eq!(plain_best, (best_rollout.p_mean, best_rollout.iteration));
+    let (score, at) = checked_best;
+    let earlier_best = plain_rows[..at]
+        .iter()
+        .map(|r| r.p_mean)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(plain_rows[at].p_mean > earlier_best);
+    assert!(plain_rows.iter().all(|r| r.p_mean != score));
+    // The checkpoint saved is that iteration's, and its policy is what a fresh evaluation reads.
+    let e = evaluate(&checked, "best", 2, 1).unwrap();
+    assert_eq!(e.iteration, at + 1);
+    // Still deterministic: the same seed picks the same best.
+    assert_eq!(train("again", 4).2, checked_best);
+}
+
+#[test]
 fn replayed_labels_join_i_s_count_as_env_steps_and_resume_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let mut cfg = small_config(4);

@@ -27,6 +27,8 @@ const RNG_PI: u64 = 2;
 const RNG_D: u64 = 3;
 const RNG_DROPOUT: u64 = 4;
 const RNG_REPLAY: u64 = 5;
+/// The fresh episodes that check a new best checkpoint (`selection_episodes`, in the trainer).
+pub(super) const RNG_SELECTION: u64 = 6;
 
 impl Trainer {
     /// Runs iteration `self.progress.iteration` and returns its figures.
@@ -205,7 +207,7 @@ impl Trainer {
 }
 
 /// A seed for iteration `it`'s stream `purpose` (env resets, dropout masks).
-fn rng_seed(seed: u64, it: usize, purpose: u64) -> u64 {
+pub(super) fn rng_seed(seed: u64, it: usize, purpose: u64) -> u64 {
     use rand::RngCore;
     rng_for(seed, it, purpose + 16).next_u64()
 }

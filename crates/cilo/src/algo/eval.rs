@@ -8,8 +8,9 @@ use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::steps::{mean_std, performance};
 use super::trainer::{build_policy, files, open_run, References};
+use super::transitions::Normaliser;
 use super::TrainError;
-use crate::nn::{FastPredictor, NnError, Precision};
+use crate::nn::{FastPredictor, Network, NnError, Precision};
 use envs::VecEnv;
 
 /// What `cilo eval` reports.
@@ -135,6 +136,35 @@ pub fn evaluate_at(
         }
         .to_string(),
     })
+}
+
+/// P of each of `episodes` deterministic episodes of `pi` on `venv` (reset with `seed`), in
+/// order: what a run plays to check a new best checkpoint (`selection_episodes`).
+pub(crate) fn episode_ps(
+    venv: &mut VecEnv,
+    pi: &mut Network<f32>,
+    norm: &Normaliser,
+    refs: &References,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<f64>, TrainError> {
+    let eps = rollout(
+        venv,
+        episodes,
+        seed,
+        |obs, _| {
+            let x = norm.apply_f64(obs);
+            let out = pi
+                .predict(&x)
+                .map_err(|e| RolloutError::Policy(e.to_string()))?;
+            Ok(out.iter().map(|&v| f64::from(v)).collect())
+        },
+        None,
+    )?;
+    Ok(eps
+        .iter()
+        .map(|e| performance(e.ret, refs.expert, refs.random))
+        .collect())
 }
 
 /// The directory of the run's `which` checkpoint (`best` or `last`), or an error naming it.

@@ -1,12 +1,15 @@
 //! Everything a run carries from one iteration to the next, and its checkpoints on disk.
 //!
-//! A checkpoint is a directory: `m.safetensors`, `pi.safetensors`, `d.safetensors` (PyTorch's
-//! parameter names), `m.adam.safetensors` (and pi's, D's: Adam's step count and moments),
-//! `is.npz` (the agent transitions `I_s`), `normaliser.npz` and `state.json`. With an average
-//! of pi's weights (`pi.average`), `pi.safetensors` holds the average (the policy that acts) and
-//! `pi.train.safetensors` the weights pi's training continues from. It is written to a
-//! temporary directory, then renamed into place, so a kill at any moment leaves either the old
-//! checkpoint or the new one.
+//! A checkpoint is a directory. A full one ([`Contents::Resumable`], the run's `last`) holds
+//! `m.safetensors`, `pi.safetensors`, `d.safetensors` (PyTorch's parameter names),
+//! `m.adam.safetensors` (and pi's, D's: Adam's step count and moments), `is.npz` (the agent
+//! transitions `I_s`), `normaliser.npz` and `state.json`. With an average of pi's weights
+//! (`pi.average`), `pi.safetensors` holds the average (the policy that acts) and
+//! `pi.train.safetensors` the weights pi's training continues from. A policy checkpoint
+//! ([`Contents::Policy`], the run's `best`) holds only what evaluating it and diagnosing its
+//! labels read: `pi.safetensors`, `m.safetensors`, `normaliser.npz` and `state.json`. Either is
+//! written to a temporary directory, then renamed into place, so a kill at any moment leaves
+//! either the old checkpoint or the new one.
 
 use std::path::{Path, PathBuf};
 
@@ -45,7 +48,8 @@ impl Nets {
 pub struct Progress {
     /// Iterations completed.
     pub iteration: usize,
-    /// Best mean P so far, and the iteration that reached it.
+    /// Best mean P so far, and the iteration that reached it. With `selection_episodes`, the P
+    /// is over that iteration's rollout and its fresh episodes together.
     pub best_p: Option<(f64, usize)>,
     /// Environment steps so far (random pool, bursts from the expert's states and replays included).
     pub env_steps: u64,
@@ -83,14 +87,26 @@ fn fail(dir: &Path, message: impl std::fmt::Display) -> CheckpointError {
 /// The weights pi's training continues from, when `pi.safetensors` holds their average.
 const PI_TRAIN: &str = "pi.train.safetensors";
 
-/// Writes a checkpoint to `dir` (replacing any there) atomically.
+/// What a checkpoint holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Contents {
+    /// Everything a run resumes from: the three networks, their optimizers' state and I_s.
+    Resumable,
+    /// The acting policy and M (what `cilo eval` and `cilo eval --labels` read), without
+    /// optimizer state, D or I_s. On HalfCheetah it is 14 MB instead of 600 MB.
+    Policy,
+}
+
+/// Writes a checkpoint holding `contents` to `dir` (replacing any there) atomically.
 pub fn save(
     dir: &Path,
+    contents: Contents,
     nets: &Nets,
     data: &AgentData,
     norm: &Normaliser,
     progress: &Progress,
 ) -> Result<(), CheckpointError> {
+    let full = contents == Contents::Resumable;
     let parent = dir.parent().unwrap_or(Path::new("."));
     let name = dir
         .file_name()
@@ -106,17 +122,22 @@ pub fn save(
         ("d", nets.d.as_ref()),
     ];
     for (key, model) in models {
-        if let Some(model) = model {
-            let weights = match (key, nets.pi_average.as_ref()) {
-                ("pi", Some(avg)) => {
+        let Some(model) = model.filter(|_| full || key != "d") else {
+            continue;
+        };
+        let weights = match (key, nets.pi_average.as_ref()) {
+            ("pi", Some(avg)) => {
+                if full {
                     checkpoint::save(model.network(), &tmp.join(PI_TRAIN))
                         .map_err(|e| fail(&tmp, e))?;
-                    avg
                 }
-                _ => model.network(),
-            };
-            checkpoint::save(weights, &tmp.join(format!("{key}.safetensors")))
-                .map_err(|e| fail(&tmp, e))?;
+                avg
+            }
+            _ => model.network(),
+        };
+        checkpoint::save(weights, &tmp.join(format!("{key}.safetensors")))
+            .map_err(|e| fail(&tmp, e))?;
+        if full {
             checkpoint::save_optimizer(
                 model.optimizer(),
                 &tmp.join(format!("{key}.adam.safetensors")),
@@ -124,6 +145,33 @@ pub fn save(
             .map_err(|e| fail(&tmp, e))?;
         }
     }
+    if full {
+        write_agent_data(&tmp, data)?;
+    }
+    let d = norm.mean.len();
+    let mean = NpyArray::from_f32(vec![d], norm.mean.clone());
+    let std = NpyArray::from_f32(vec![d], norm.std.clone());
+    write_npz(
+        &tmp.join("normaliser.npz"),
+        &[("mean", &mean), ("std", &std)],
+    )
+    .map_err(|e| fail(&tmp, e))?;
+    let json = serde_json::to_string_pretty(progress).map_err(|e| fail(&tmp, e))?;
+    std::fs::write(tmp.join("state.json"), json).map_err(|e| fail(&tmp, e))?;
+    // Swap: dir -> .old, tmp -> dir, drop .old. A crash in between leaves .old, which
+    // `resolve` falls back to.
+    let _ = std::fs::remove_dir_all(&old);
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(|e| fail(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| fail(dir, e))?;
+    let _ = std::fs::remove_dir_all(&old);
+    sync_dir(parent);
+    Ok(())
+}
+
+/// Writes I_s to `dir/is.npz`.
+fn write_agent_data(dir: &Path, data: &AgentData) -> Result<(), CheckpointError> {
     // Borrowed, not cloned: I_s is the largest thing a run holds (hundreds of MB late in a long
     // run), and a copy here was the run's memory peak.
     let (tr, va) = (&data.train, &data.val);
@@ -153,27 +201,7 @@ pub fn save(
             NpyView::f32(vec![va.len(), va.obs_dim], &va.next_states),
         ),
     ];
-    write_npz_views(&tmp.join("is.npz"), &arrays).map_err(|e| fail(&tmp, e))?;
-    let d = norm.mean.len();
-    let mean = NpyArray::from_f32(vec![d], norm.mean.clone());
-    let std = NpyArray::from_f32(vec![d], norm.std.clone());
-    write_npz(
-        &tmp.join("normaliser.npz"),
-        &[("mean", &mean), ("std", &std)],
-    )
-    .map_err(|e| fail(&tmp, e))?;
-    let json = serde_json::to_string_pretty(progress).map_err(|e| fail(&tmp, e))?;
-    std::fs::write(tmp.join("state.json"), json).map_err(|e| fail(&tmp, e))?;
-    // Swap: dir -> .old, tmp -> dir, drop .old. A crash in between leaves .old, which
-    // `resolve` falls back to.
-    let _ = std::fs::remove_dir_all(&old);
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(|e| fail(dir, e))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(|e| fail(dir, e))?;
-    let _ = std::fs::remove_dir_all(&old);
-    sync_dir(parent);
-    Ok(())
+    write_npz_views(&dir.join("is.npz"), &arrays).map_err(|e| fail(dir, e))
 }
 
 fn sync_dir(dir: &Path) {
@@ -194,8 +222,8 @@ pub fn resolve(dir: &Path) -> Option<PathBuf> {
     old.join("state.json").exists().then_some(old)
 }
 
-/// Loads the checkpoint in `dir` into `nets` (whose architectures must match) and returns the
-/// agent data, the normaliser and the counters.
+/// Loads the resumable checkpoint in `dir` into `nets` (whose architectures must match) and
+/// returns the agent data, the normaliser and the counters.
 pub fn load(
     dir: &Path,
     nets: &mut Nets,

@@ -266,18 +266,24 @@ impl Trainer {
             self.progress.iteration += 1;
             self.progress.env_steps = row.env_steps;
             let ckpts = self.dir.join(files::CHECKPOINTS);
-            if self.progress.best_p.is_none_or(|(p, _)| row.p_mean > p) {
-                self.progress.best_p = Some((row.p_mean, row.iteration));
-                state::save(
-                    &ckpts.join("best"),
-                    &self.nets,
-                    &self.agent,
-                    &self.norm,
-                    &self.progress,
-                )?;
+            let beats = |p: f64, best: Option<(f64, usize)>| best.is_none_or(|(b, _)| p > b);
+            if beats(row.p_mean, self.progress.best_p) {
+                let score = self.selection_score(&row)?;
+                if beats(score, self.progress.best_p) {
+                    self.progress.best_p = Some((score, row.iteration));
+                    state::save(
+                        &ckpts.join("best"),
+                        state::Contents::Policy,
+                        &self.nets,
+                        &self.agent,
+                        &self.norm,
+                        &self.progress,
+                    )?;
+                }
             }
             state::save(
                 &ckpts.join("last"),
+                state::Contents::Resumable,
                 &self.nets,
                 &self.agent,
                 &self.norm,
@@ -286,6 +292,28 @@ impl Trainer {
             on_iteration(&row);
         }
         Ok(())
+    }
+
+    /// The score that decides whether the iteration of `row`, whose rollout P beats the best
+    /// so far, is the new best: that P, or with `selection_episodes` P over the rollout's
+    /// episodes and that many fresh ones (seeds of their own) together. The fresh episodes touch
+    /// nothing training reads.
+    fn selection_score(&mut self, row: &IterationMetrics) -> Result<f64, TrainError> {
+        let n = self.cfg.selection_episodes;
+        if n == 0 {
+            return Ok(row.p_mean);
+        }
+        let seed = super::cilo::rng_seed(self.cfg.seed, row.iteration, super::cilo::RNG_SELECTION);
+        let pi = self.nets.acting_policy();
+        let ps = super::eval::episode_ps(&mut self.venv, pi, &self.norm, &self.refs, n, seed)?;
+        self.nets.acting_policy().release_buffers();
+        let r = self.cfg.rollout_episodes as f64;
+        let score = (row.p_mean * r + ps.iter().sum::<f64>()) / (r + n as f64);
+        let dir = self.dir.clone();
+        self.events
+            .scalars(row.iteration as i64, &[("P/selection", score)])
+            .map_err(|e| TrainError::file(&dir, e))?;
+        Ok(score)
     }
 
     fn record(&mut self, row: &IterationMetrics) -> Result<(), TrainError> {

@@ -128,9 +128,9 @@ pub fn train(trainer: &mut Trainer, json: bool) -> anyhow::Result<()> {
     report.finish();
     result?;
     if !json {
-        let best = trainer.progress.best_p.map_or(0.0, |(p, _)| p);
+        let (best, at) = trainer.progress.best_p.unwrap_or((0.0, 0));
         eprintln!(
-            "done: best P {best:.3}; run directory {} (metrics.csv, curves.png, checkpoints/)",
+            "done: best P {best:.3} (iteration {at}); run directory {} (metrics.csv, curves.png, checkpoints/)",
             trainer.dir.display()
         );
     }
