@@ -285,6 +285,41 @@ fn default_replay_noise() -> f64 {
     0.1
 }
 
+/// An option beyond the paper: recovery labels for pi. Every iteration, `transitions` times, the
+/// simulator is set to an expert state `s_t` and M's labels of the next `horizon` expert
+/// transitions, each plus Gaussian noise, are applied: the state reached, `s~`, is off the
+/// expert's path by the kind of error pi makes. pi then also trains, at `s~`, towards M's label
+/// of `(s~, s_{t+horizon+1})`: the action M says leads back to the expert's next state. It needs
+/// a simulator that can be set to a state, and reads no expert action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecoveryConfig {
+    /// Recovery states per iteration; 0 (the default) turns it off.
+    #[serde(default)]
+    pub transitions: usize,
+    /// Noisy labelled steps from the expert's state to the recovery state.
+    #[serde(default = "default_recovery_horizon")]
+    pub horizon: usize,
+    /// Standard deviation of the noise added to each step's label, as a fraction of the action
+    /// box's half-width; the action is then clipped to the box.
+    #[serde(default = "default_replay_noise")]
+    pub noise: f64,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        RecoveryConfig {
+            transitions: 0,
+            horizon: default_recovery_horizon(),
+            noise: default_replay_noise(),
+        }
+    }
+}
+
+fn default_recovery_horizon() -> usize {
+    5
+}
+
 /// A fully resolved configuration of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -326,6 +361,9 @@ pub struct Config {
     /// M's labels replayed from the expert's states (off by default).
     #[serde(default)]
     pub expert_replay: ExpertReplayConfig,
+    /// Recovery labels for pi from perturbed expert states (off by default).
+    #[serde(default)]
+    pub recovery: RecoveryConfig,
 }
 
 impl Config {
@@ -508,6 +546,7 @@ impl Config {
             ("admission.fraction", self.admission.fraction, 0.0, 1.0),
             ("pi.average", self.pi.average, 0.0, 0.999),
             ("expert_replay.noise", self.expert_replay.noise, 0.0, 10.0),
+            ("recovery.noise", self.recovery.noise, 0.0, 10.0),
             (
                 "random_pool.from_expert_action_scale",
                 self.random_pool.from_expert_action_scale,
@@ -518,6 +557,9 @@ impl Config {
             if !(lo..=hi).contains(&v) {
                 return fail(format!("{name} must be in [{lo}, {hi}], got {v}"));
             }
+        }
+        if self.recovery.horizon == 0 {
+            return fail("recovery.horizon must be at least 1".into());
         }
         if !(self.pi.grad_clamp >= 0.0 && self.pi.loss_scale > 0.0) {
             return fail("pi.grad_clamp must be >= 0 and pi.loss_scale > 0".into());

@@ -1,7 +1,8 @@
 //! `random_pool.from_expert_states`: random bursts that start from the expert's own states;
-//! `expert_replay`: M's labels replayed from them.
+//! `expert_replay`: M's labels replayed from them; `recovery`: M's noisy labels walked off the
+//! expert's path.
 
-use cilo::algo::expert_starts::{explore_from_expert_states, replay_labels};
+use cilo::algo::expert_starts::{explore_from_expert_states, recovery_pairs, replay_labels};
 use cilo::algo::rng_for;
 use cilo::algo::trainer::dataset_transitions;
 use cilo::demo::{demo_expert, DEMO_ENV};
@@ -120,4 +121,65 @@ fn replaying_the_expert_s_own_actions_lands_on_its_next_states() {
     .err()
     .unwrap();
     assert!(e.to_string().contains("expert_replay"), "{e}");
+}
+
+#[test]
+fn recovery_walks_follow_the_labels_and_head_for_the_expert_s_later_state() {
+    let expert = demo_expert(0).unwrap();
+    let pairs = dataset_transitions(&expert, 0..expert.len());
+    let d = pairs.obs_dim;
+    let walk = |noise: f64| {
+        recovery_pairs(
+            DEMO_ENV,
+            &pairs,
+            &pairs.actions,
+            300,
+            3,
+            noise,
+            &mut rng_for(4, 0, 7),
+        )
+        .unwrap()
+    };
+    // The expert's own actions as labels, without noise: three steps from s_t land on s_{t+3}
+    // (up to the f32 rounding of the stored start), and each pair heads for s_{t+4}.
+    let (t, steps) = walk(0.0);
+    assert_eq!(t.len(), 300);
+    assert_eq!(steps, 900);
+    for k in 0..t.len() {
+        let target = &t.next_states[k * d..(k + 1) * d];
+        let i = (0..pairs.len())
+            .find(|&i| &pairs.next_states[i * d..(i + 1) * d] == target)
+            .expect("every pair heads for an expert state");
+        assert!(
+            i >= 3,
+            "pair {k} heads for s_{} of a walk of 3 steps",
+            i + 1
+        );
+        for (x, y) in t.states[k * d..(k + 1) * d]
+            .iter()
+            .zip(&pairs.states[i * d..(i + 1) * d])
+        {
+            assert!(
+                (x - y).abs() < 1e-3,
+                "pair {k}: state {x} against the expert's {y}"
+            );
+        }
+    }
+    // With noise the walk leaves the path; the same seed repeats; Ant with contact forces is
+    // refused, naming the option.
+    let (noisy, _) = walk(0.5);
+    assert_ne!(noisy.states, t.states);
+    assert_eq!(noisy, walk(0.5).0);
+    let e = recovery_pairs(
+        "Ant-v5",
+        &pairs,
+        &pairs.actions,
+        1,
+        3,
+        0.0,
+        &mut rng_for(0, 0, 0),
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("recovery"), "{e}");
 }

@@ -230,6 +230,30 @@ fn replayed_labels_join_i_s_count_as_env_steps_and_resume_exactly() {
     assert_eq!(with.env_steps, without.env_steps + 50);
 }
 
+#[test]
+fn recovery_labels_train_pi_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.recovery.transitions = 40;
+    cfg.recovery.horizon = 2;
+    resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    // Iteration 0 with and without: M and its labels are the same, pi is not. (The walks' steps
+    // count in env_steps: `tests/expert_starts.rs` checks the count they return.)
+    let (expert, random) = data();
+    let first_row = |name: &str, cfg: Config| {
+        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run_for(1, |row| rows.push(row.clone())).unwrap();
+        rows.remove(0)
+    };
+    let with = first_row("with", cfg.clone());
+    cfg.recovery.transitions = 0;
+    let without = first_row("without", cfg);
+    assert_eq!(with.m_val_error, without.m_val_error);
+    assert_eq!(with.m_expert_error, without.m_expert_error);
+    assert_ne!(with.pi_loss, without.pi_loss);
+}
+
 /// Runs `cfg` in `tmp` straight through and interrupted after two iterations, then checks that
 /// both end with the same files; returns the interrupted run's directory.
 fn resumes_exactly(tmp: &Path, cfg: Config, extra_files: &[&str]) -> std::path::PathBuf {

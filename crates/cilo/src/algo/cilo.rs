@@ -10,7 +10,8 @@
 //! | `bc`          | no: pi clones the expert's actions, nothing grows         |
 //!
 //! With `expert_replay` (an option beyond the paper), every method but `bc` also grows I_s with
-//! M's labels replayed from the expert's states.
+//! M's labels replayed from the expert's states; with `recovery`, pi of every method but `bc`
+//! also learns M's way back to the expert's path from states a few noisy steps off it.
 
 use std::time::Instant;
 
@@ -27,6 +28,7 @@ const RNG_PI: u64 = 2;
 const RNG_D: u64 = 3;
 const RNG_DROPOUT: u64 = 4;
 const RNG_REPLAY: u64 = 5;
+const RNG_RECOVERY: u64 = 7;
 /// The fresh episodes that check a new best checkpoint (`selection_episodes`, in the trainer).
 pub(super) const RNG_SELECTION: u64 = 6;
 
@@ -87,14 +89,44 @@ impl Trainer {
             }
         };
 
+        // An option beyond the paper: pi also learns, at states M's noisy labels walk to off the
+        // expert's path, the action M says leads back to the expert's next state.
+        let mut recovery_steps = 0;
+        let recovery = match self.nets.m.as_mut() {
+            Some(m) if cfg.recovery.transitions > 0 => {
+                let (pairs, steps_taken) = super::expert_starts::recovery_pairs(
+                    &cfg.env,
+                    &self.expert,
+                    &labels,
+                    cfg.recovery.transitions,
+                    cfg.recovery.horizon,
+                    cfg.recovery.noise,
+                    &mut rng_for(seed, it, RNG_RECOVERY),
+                )?;
+                recovery_steps = steps_taken;
+                let back = steps::label_expert(m, &pairs, &self.norm)?;
+                m.release_buffers();
+                let mut states = self.expert.states.clone();
+                states.extend_from_slice(&pairs.states);
+                let mut targets = labels.clone();
+                targets.extend_from_slice(&back);
+                Some((states, targets))
+            }
+            _ => None,
+        };
+        let (pi_states, pi_labels) = match &recovery {
+            Some((states, targets)) => (&states[..], &targets[..]),
+            None => (&self.expert.states[..], &labels[..]),
+        };
+
         // 3. Train pi on the labels, exploring with Normal(label, sigma) until the greedy tail.
         let greedy_from = ((1.0 - cfg.pi.greedy_fraction) * cfg.iterations as f64).ceil() as usize;
         let explores = matches!(method, Method::Cilo | Method::CiloNoD) && it < greedy_from;
         let mut rng = rng_for(seed, it, RNG_PI);
         row.pi_loss = steps::train_policy(
             &mut self.nets.pi,
-            &self.expert.states,
-            &labels,
+            pi_states,
+            pi_labels,
             sigma.as_deref().filter(|_| explores),
             (&self.bounds.0, &self.bounds.1),
             &self.norm,
@@ -137,8 +169,9 @@ impl Trainer {
             .collect();
         (row.aer_mean, row.aer_std) = mean_std(&returns);
         (row.p_mean, row.p_std) = mean_std(&ps);
-        row.env_steps =
-            self.progress.env_steps + episodes.iter().map(|e| e.len as u64).sum::<u64>();
+        row.env_steps = self.progress.env_steps
+            + recovery_steps
+            + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
         self.nets.acting_policy().release_buffers();
 

@@ -10,6 +10,9 @@
 //! The same simulator also replays M's labels of the expert's transitions from the expert's
 //! states (`expert_replay`): where a label is wrong, the state it leads to is not the expert's
 //! next state, and the transition teaches M what that label does there.
+//!
+//! And it walks M's noisy labels a few steps off the expert's path (`recovery`), to the states
+//! pi's own errors lead to, where pi then learns the action M says leads back.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -173,4 +176,79 @@ pub fn replay_actions(
         reached.extend(sim.step_from(&pairs.states[i * d..(i + 1) * d], &action)?.1);
     }
     Ok(Some(reached))
+}
+
+/// `transitions` recovery pairs for pi (`recovery`): each starts at an expert state `s_t` drawn
+/// uniformly among those with `horizon` more transitions in the same episode, applies the
+/// labels of transitions `t..t + horizon`, each plus Gaussian noise (`noise` of the box's
+/// half-width, clipped to the box), and pairs the state reached with the expert's
+/// `s_{t + horizon + 1}`. A walk the task ends (a fall) is drawn again, at most `10 x
+/// transitions` draws in all. Returns the pairs as transitions (`states`: the states reached,
+/// `next_states`: the expert's states to head for, `actions`: the last noisy label applied) and
+/// the simulator steps taken.
+pub fn recovery_pairs(
+    spec: &str,
+    expert: &Transitions,
+    labels: &[f32],
+    transitions: usize,
+    horizon: usize,
+    noise: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Transitions, u64), TrainError> {
+    let (d, a) = (expert.obs_dim, expert.act_dim);
+    let mut sim = StateSetter::new(spec, d, "recovery")?;
+    let (low, high) = sim.bounds();
+    let mut out = Transitions::new(d, a);
+    // ahead[i]: how many transitions follow i in the same episode (its next state is the next
+    // transition's state).
+    let n = expert.len();
+    let mut ahead = vec![0usize; n];
+    for i in (0..n.saturating_sub(1)).rev() {
+        if expert.next_states[i * d..(i + 1) * d] == expert.states[(i + 1) * d..(i + 2) * d] {
+            ahead[i] = ahead[i + 1] + 1;
+        }
+    }
+    let starts: Vec<usize> = (0..n).filter(|&i| ahead[i] >= horizon).collect();
+    let mut steps = 0u64;
+    if starts.is_empty() {
+        return Ok((out, steps));
+    }
+    let mut draws = 0;
+    while out.len() < transitions && draws < 10 * transitions {
+        draws += 1;
+        let t = starts[rng.random_range(0..starts.len())];
+        let mut action = vec![0.0; a];
+        let noisy = |k: usize, action: &mut Vec<f64>, rng: &mut ChaCha8Rng| {
+            for j in 0..a {
+                let half = (high[j] - low[j]) / 2.0;
+                let z: f64 = rng.sample(StandardNormal);
+                action[j] =
+                    (f64::from(labels[k * a + j]) + noise * half * z).clamp(low[j], high[j]);
+            }
+        };
+        let start: Vec<f64> = expert.states[t * d..(t + 1) * d]
+            .iter()
+            .map(|&x| f64::from(x))
+            .collect();
+        sim.set(&start)?;
+        let mut state = Vec::new();
+        let mut ended = false;
+        for k in t..t + horizon {
+            noisy(k, &mut action, rng);
+            let step = sim.env.step(&action)?;
+            steps += 1;
+            if step.terminated {
+                ended = true;
+                break;
+            }
+            state = step.obs;
+        }
+        if ended {
+            continue;
+        }
+        let target = &expert.next_states[(t + horizon) * d..(t + horizon + 1) * d];
+        let target: Vec<f64> = target.iter().map(|&x| f64::from(x)).collect();
+        out.push(&state, &action, &target);
+    }
+    Ok((out, steps))
 }
