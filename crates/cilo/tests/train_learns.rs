@@ -214,13 +214,7 @@ fn replayed_labels_join_i_s_count_as_env_steps_and_resume_exactly() {
     resumes_exactly(tmp.path(), cfg.clone(), &[]);
     // Iteration 0 with and without replays is the same up to its last step, which adds the 50
     // replayed transitions to I_s (and their 50 steps to the count).
-    let (expert, random) = data();
-    let first_row = |name: &str, cfg: Config| {
-        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run_for(1, |row| rows.push(row.clone())).unwrap();
-        rows.remove(0)
-    };
+    let first_row = |name: &str, cfg: Config| first_row(&tmp.path().join(name), cfg);
     let with = first_row("with", cfg.clone());
     cfg.expert_replay.transitions = 0;
     let without = first_row("without", cfg);
@@ -239,19 +233,22 @@ fn recovery_labels_train_pi_and_resume_exactly() {
     resumes_exactly(tmp.path(), cfg.clone(), &[]);
     // Iteration 0 with and without: M and its labels are the same, pi is not. (The walks' steps
     // count in env_steps: `tests/expert_starts.rs` checks the count they return.)
-    let (expert, random) = data();
-    let first_row = |name: &str, cfg: Config| {
-        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run_for(1, |row| rows.push(row.clone())).unwrap();
-        rows.remove(0)
-    };
+    let first_row = |name: &str, cfg: Config| first_row(&tmp.path().join(name), cfg);
     let with = first_row("with", cfg.clone());
     cfg.recovery.transitions = 0;
     let without = first_row("without", cfg);
     assert_eq!(with.m_val_error, without.m_val_error);
     assert_eq!(with.m_expert_error, without.m_expert_error);
     assert_ne!(with.pi_loss, without.pi_loss);
+}
+
+/// The metrics of iteration 0 of `cfg` trained in `dir` on the demo's data.
+fn first_row(dir: &Path, cfg: Config) -> cilo::run::metrics_log::IterationMetrics {
+    let (expert, random) = data();
+    let mut t = Trainer::create(cfg, dir, &expert, &random, 1).unwrap();
+    let mut rows = Vec::new();
+    t.run_for(1, |row| rows.push(row.clone())).unwrap();
+    rows.remove(0)
 }
 
 /// Runs `cfg` in `tmp` straight through and interrupted after two iterations, then checks that

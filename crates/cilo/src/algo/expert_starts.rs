@@ -213,19 +213,19 @@ pub fn recovery_pairs(
     if starts.is_empty() {
         return Ok((out, steps));
     }
+    // Label k plus noise, clipped to the box.
+    let noisy = |k: usize, action: &mut [f64], rng: &mut ChaCha8Rng| {
+        for j in 0..a {
+            let half = (high[j] - low[j]) / 2.0;
+            let z: f64 = rng.sample(StandardNormal);
+            action[j] = (f64::from(labels[k * a + j]) + noise * half * z).clamp(low[j], high[j]);
+        }
+    };
+    let mut action = vec![0.0; a];
     let mut draws = 0;
     while out.len() < transitions && draws < 10 * transitions {
         draws += 1;
         let t = starts[rng.random_range(0..starts.len())];
-        let mut action = vec![0.0; a];
-        let noisy = |k: usize, action: &mut Vec<f64>, rng: &mut ChaCha8Rng| {
-            for j in 0..a {
-                let half = (high[j] - low[j]) / 2.0;
-                let z: f64 = rng.sample(StandardNormal);
-                action[j] =
-                    (f64::from(labels[k * a + j]) + noise * half * z).clamp(low[j], high[j]);
-            }
-        };
         let start: Vec<f64> = expert.states[t * d..(t + 1) * d]
             .iter()
             .map(|&x| f64::from(x))
