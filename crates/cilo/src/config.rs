@@ -17,6 +17,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("paper", include_str!("../presets/paper.toml")),
     ("scripts", include_str!("../presets/scripts.toml")),
     ("states", include_str!("../presets/states.toml")),
+    ("recovery", include_str!("../presets/recovery.toml")),
 ];
 
 /// Errors while resolving a configuration.
@@ -297,7 +298,8 @@ pub struct RecoveryConfig {
     /// Recovery states per iteration; 0 (the default) turns it off.
     #[serde(default)]
     pub transitions: usize,
-    /// Noisy labelled steps from the expert's state to the recovery state.
+    /// Noisy labelled steps from the expert's state to the recovery state (default 1: on Hopper,
+    /// 5 and 10 steps left states one step could not bring back to the expert's path).
     #[serde(default = "default_recovery_horizon")]
     pub horizon: usize,
     /// Standard deviation of the noise added to each step's label, as a fraction of the action
@@ -317,7 +319,7 @@ impl Default for RecoveryConfig {
 }
 
 fn default_recovery_horizon() -> usize {
-    5
+    1
 }
 
 /// A fully resolved configuration of one run.
@@ -801,6 +803,29 @@ mod tests {
             expected.preset = "states".into();
             assert_eq!(
                 Config::resolve("states", task, None, &[]).unwrap(),
+                expected,
+                "{task}"
+            );
+        }
+    }
+
+    #[test]
+    fn recovery_preset_is_states_with_recovery_labels() {
+        let overrides = [
+            "recovery.transitions=10000",
+            "recovery.horizon=1",
+            "recovery.noise=0.1",
+        ]
+        .map(String::from);
+        assert_eq!(
+            preset_tasks("recovery").unwrap(),
+            preset_tasks("states").unwrap()
+        );
+        for task in preset_tasks("states").unwrap() {
+            let mut expected = Config::resolve("states", &task, None, &overrides).unwrap();
+            expected.preset = "recovery".into();
+            assert_eq!(
+                Config::resolve("recovery", &task, None, &[]).unwrap(),
                 expected,
                 "{task}"
             );

@@ -19,8 +19,9 @@ pub struct Args {
     /// Random pool I_pre (.npz); collected by the run when left out.
     #[arg(long, conflicts_with = "resume")]
     random: Option<PathBuf>,
-    /// Preset: `paper` (the seed's Table 2), `scripts` (the authors' shell scripts) or `states`
-    /// (`paper` plus the options measured to help when the simulator can be set to a state).
+    /// Preset: `paper` (the seed's Table 2), `scripts` (the authors' shell scripts), `states`
+    /// (`paper` plus the options measured to help when the simulator can be set to a state) or
+    /// `recovery` (`states` plus recovery labels for pi).
     #[arg(long, default_value = "paper", conflicts_with = "resume")]
     preset: String,
     /// A TOML file merged over the preset.
