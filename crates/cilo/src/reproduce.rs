@@ -16,8 +16,9 @@ use serde::Serialize;
 
 use crate::algo::trainer::files;
 use crate::algo::{evaluate, TrainError, Trainer};
-use crate::config::Config;
+use crate::config::{Config, ConfigError};
 use crate::data::{Dataset, Layout};
+use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
@@ -42,7 +43,9 @@ pub struct Plan {
     pub threads: usize,
     /// Runs trained at once (1: one after the other).
     pub jobs: usize,
-    /// Extra `key=value` overrides for every run.
+    /// Extra `key=value` overrides for every run; `TASK:key=value` for one task's runs only,
+    /// applied after `iterations` (so `HalfCheetah-v5:iterations=30` gives that task its own
+    /// budget). A `TASK` that is not one of `tasks` is refused.
     pub overrides: Vec<String>,
 }
 
@@ -117,13 +120,16 @@ pub fn reproduce(
     progress: impl FnMut(&str) + Send,
     on_iteration: impl FnMut(&str, &IterationMetrics) + Send,
 ) -> Result<Vec<ResultRow>, TrainError> {
+    for task in &plan.tasks {
+        task_overrides(plan, task)?;
+    }
     std::fs::create_dir_all(out.join("pools")).map_err(|e| TrainError::file(out, e))?;
     let progress = Mutex::new(progress);
     let say = |line: &str| (progress.lock().unwrap_or_else(|e| e.into_inner()))(line);
     let on_iteration = Mutex::new(on_iteration);
     let mut groups = Vec::new();
     for (task, expert) in plan.tasks.iter().zip(&plan.experts) {
-        let base = Config::resolve(&plan.preset, task, None, &plan.overrides)?;
+        let base = Config::resolve(&plan.preset, task, None, &task_overrides(plan, task)?)?;
         let pool = out.join("pools").join(format!("{task}.npz"));
         if !pool.exists() {
             say(&format!(
@@ -178,6 +184,43 @@ pub fn reproduce(
     Ok(rows)
 }
 
+/// The task a `TASK:key=value` override is scoped to, and the override itself; `None` for an
+/// override of every task. A key never holds a `:` (a value may: `env="Ant-v5:..."`).
+fn scope_of(item: &str) -> Option<(&str, &str)> {
+    let key = item.split_once('=').map_or(item, |(key, _)| key);
+    let (task, _) = key.split_once(':')?;
+    Some((task.trim(), &item[task.len() + 1..]))
+}
+
+/// The overrides of `task`'s runs, in the order they apply: the plan's for every task, then
+/// `--iterations`, then those scoped to `task`. Refuses a scope that names none of the plan's
+/// tasks (it would silently apply to nothing).
+pub fn task_overrides(plan: &Plan, task: &str) -> Result<Vec<String>, ConfigError> {
+    let mut every = Vec::new();
+    let mut own = Vec::new();
+    for item in &plan.overrides {
+        match scope_of(item) {
+            None => every.push(item.clone()),
+            Some((scope, _)) if !plan.tasks.iter().any(|t| t == scope) => {
+                return Err(ConfigError::Invalid {
+                    source_name: format!("override '{item}'"),
+                    message: format!(
+                        "'{scope}' is not one of the tasks reproduced ({}); write TASK:key=value with one of them, or key=value for every task",
+                        plan.tasks.join(", ")
+                    ),
+                });
+            }
+            Some((scope, rest)) if scope == task => own.push(rest.to_string()),
+            Some(_) => {}
+        }
+    }
+    if let Some(n) = plan.iterations {
+        every.push(format!("iterations={n}"));
+    }
+    every.extend(own);
+    Ok(every)
+}
+
 /// Resolves one run's configuration and, when its directory already holds a run, checks that it
 /// is the same.
 fn plan_run(
@@ -192,12 +235,9 @@ fn plan_run(
         .join(task)
         .join(method)
         .join(format!("seed{seed}"));
-    let mut overrides = plan.overrides.clone();
+    let mut overrides = task_overrides(plan, task)?;
     overrides.push(format!("method=\"{method}\""));
     overrides.push(format!("seed={seed}"));
-    if let Some(n) = plan.iterations {
-        overrides.push(format!("iterations={n}"));
-    }
     let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
     if dir.join(files::CONFIG).exists() {
         check_same_config(&dir, &cfg)?;
@@ -382,6 +422,30 @@ fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
     })
 }
 
+/// The machines that trained the table's runs, as `machine.json` describes them, each once
+/// (`unknown` for a run from before that file).
+fn machines(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
+    let mut seen: Vec<String> = Vec::new();
+    for row in rows {
+        for seed in 0..plan.seeds {
+            let path = out
+                .join("runs")
+                .join(&row.task)
+                .join(&row.method)
+                .join(format!("seed{seed}"))
+                .join(files::MACHINE);
+            let machine = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|text| serde_json::from_str::<Machine>(&text).ok())
+                .map_or_else(|| "unknown".to_string(), |m| m.describe());
+            if !seen.contains(&machine) {
+                seen.push(machine);
+            }
+        }
+    }
+    seen
+}
+
 fn write_results(
     out: &Path,
     plan: &Plan,
@@ -412,6 +476,10 @@ fn write_results(
         "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
         plan.preset
     );
+    md.push_str(&format!(
+        "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
+        machines(out, plan, rows).join("; ")
+    ));
     if plan.jobs > 1 {
         md.push_str(&format!(
             "Runs were trained {} at a time, so the peak memory is the process's over all of them.\n\n",

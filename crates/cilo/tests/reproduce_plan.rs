@@ -198,3 +198,77 @@ fn a_run_another_process_trains_is_refused() {
     );
     assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), metrics);
 }
+
+#[test]
+fn an_override_scoped_to_a_task_applies_to_its_runs_only_and_after_iterations() {
+    use cilo::config::Config;
+    use cilo::reproduce::task_overrides;
+    let mut p = plan(std::path::PathBuf::from("unused.npz"), 20);
+    p.tasks = vec!["Hopper-v5".into(), "HalfCheetah-v5".into()];
+    p.preset = "recovery".into();
+    p.overrides = [
+        "HalfCheetah-v5:iterations=30",
+        "m.lr=1e-3",
+        // A value may hold a colon; the override is still every task's.
+        "env=\"Hopper-v5:terminate_when_unhealthy=true\"",
+        "Hopper-v5: pi.lr = 5e-4",
+    ]
+    .map(String::from)
+    .to_vec();
+    let hopper = task_overrides(&p, "Hopper-v5").unwrap();
+    assert_eq!(
+        hopper,
+        [
+            "m.lr=1e-3",
+            "env=\"Hopper-v5:terminate_when_unhealthy=true\"",
+            "iterations=20",
+            " pi.lr = 5e-4"
+        ]
+    );
+    let cheetah = task_overrides(&p, "HalfCheetah-v5").unwrap();
+    assert_eq!(cheetah.last().map(String::as_str), Some("iterations=30"));
+    let resolve = |task: &str, overrides: &[String]| {
+        let own_env: Vec<String> = overrides
+            .iter()
+            .filter(|o| !o.starts_with("env="))
+            .cloned()
+            .collect();
+        Config::resolve("recovery", task, None, &own_env).unwrap()
+    };
+    let cfg = resolve("HalfCheetah-v5", &cheetah);
+    assert_eq!((cfg.iterations, cfg.m.lr), (30, 1e-3));
+    let cfg = resolve("Hopper-v5", &hopper);
+    assert_eq!((cfg.iterations, cfg.m.lr, cfg.pi.lr), (20, 1e-3, 5e-4));
+
+    // A scope naming a task that is not reproduced is refused, naming it and the tasks.
+    p.overrides = vec!["Ant-v5:iterations=30".into()];
+    let e = task_overrides(&p, "Hopper-v5").expect_err("an unknown scope must be refused");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("Ant-v5:iterations=30") && msg.contains("Hopper-v5, HalfCheetah-v5"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_scoped_iteration_count_is_the_runs_and_the_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let out = tmp.path().join("out");
+    let mut p = plan(expert, 1);
+    p.overrides.push(format!("{DEMO_ENV}:iterations=2"));
+    let rows = reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
+    assert_eq!(rows[0].iterations, 2);
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains(&format!("`{DEMO_ENV}:iterations=2`")), "{md}");
+    // ... and names the machine that trained the runs.
+    let machine = cilo::run::machine::Machine::this().describe();
+    assert!(md.contains(&format!("Trained on: {machine}.")), "{md}");
+
+    // Nothing is created for a plan with a scope that names no task of it.
+    let other = tmp.path().join("other");
+    p.overrides.push("Ant-v5:iterations=3".into());
+    let e = reproduce(&p, &other, |_| {}, |_, _| {}).expect_err("unknown scope");
+    assert!(e.to_string().contains("Ant-v5"), "{e}");
+    assert!(!other.exists());
+}

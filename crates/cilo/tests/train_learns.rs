@@ -334,3 +334,63 @@ fn a_run_directory_is_never_reused_and_bad_inputs_are_named() {
     let e = Trainer::resume(&dir, 1).err().unwrap();
     assert!(e.to_string().contains("checkpoint"), "{e}");
 }
+
+#[test]
+fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
+    use cilo::run::machine::Machine;
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let dir = tmp.path().join("run");
+    let mut t = Trainer::create(small_config(2), &dir, &expert, &random, 1).unwrap();
+    t.run_for(1, |_| {}).unwrap();
+    drop(t);
+    let file = dir.join("machine.json");
+    let read =
+        || serde_json::from_str::<Machine>(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let write = |m: &Machine| std::fs::write(&file, serde_json::to_string(m).unwrap()).unwrap();
+    let log = dir.join("config-changes.log");
+    assert_eq!(read(), Machine::this());
+
+    // Resumed where it was trained: nothing to say.
+    let t = Trainer::resume(&dir, 1).unwrap();
+    assert_eq!(t.machine_change, None);
+    drop(t);
+    assert!(!log.exists());
+
+    // Only the CPU's name differs: the kernels are the same, so nothing is logged either.
+    let mut renamed = Machine::this();
+    renamed.cpu = "the same chip by another name".into();
+    write(&renamed);
+    let t = Trainer::resume(&dir, 1).unwrap();
+    assert_eq!(t.machine_change, None);
+    drop(t);
+    assert!(!log.exists());
+
+    // As if it had been trained on a CPU with other features: reported, logged from the
+    // iteration it resumes at, and the file now names the machine that goes on.
+    let mut other = Machine::this();
+    other.cpu = "Elsewhere CPU".into();
+    other.simd.push("avx10.2".into());
+    write(&other);
+    let t = Trainer::resume(&dir, 1).unwrap();
+    let change = t
+        .machine_change
+        .clone()
+        .expect("other kernels must be reported");
+    drop(t);
+    assert!(
+        change.contains("Elsewhere CPU") && change.contains("avx10.2"),
+        "{change}"
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.starts_with("from iteration 1: machine = Elsewhere CPU") && text.lines().count() == 1,
+        "{text}"
+    );
+    assert_eq!(read(), Machine::this());
+
+    // A machine.json that is not one is refused, naming the file.
+    std::fs::write(&file, "{\"cpu\": 3}").unwrap();
+    let e = Trainer::resume(&dir, 1).err().expect("refused").to_string();
+    assert!(e.contains("machine.json") && e.contains("expected"), "{e}");
+}

@@ -14,6 +14,7 @@ use crate::config::{Config, DiscriminatorArch, Loss as CfgLoss, Method};
 use crate::data::{Dataset, Layout};
 use crate::nn::{AdamConfig, Loss, Model, NetConfig, StateStorage, TrainConfig};
 use crate::run::lock::RunLock;
+use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 use crate::run::tensorboard::EventWriter;
@@ -55,6 +56,9 @@ pub struct Trainer {
     pub venv: VecEnv,
     /// Action bounds.
     pub bounds: (Vec<f64>, Vec<f64>),
+    /// Set when this run was resumed on a machine whose kernels differ from those of the
+    /// machine that trained it last (`machine.json`): what changed, in one line.
+    pub machine_change: Option<String>,
     log: MetricsLog,
     events: EventWriter,
     /// Held while the trainer exists: no other trainer writes this run.
@@ -77,6 +81,8 @@ pub mod files {
     pub const PLOT: &str = "curves.png";
     /// The P references.
     pub const REFERENCES: &str = "references.json";
+    /// The machine that trained the run last (`crate::run::machine`).
+    pub const MACHINE: &str = crate::run::machine::FILE;
     /// Checkpoints directory.
     pub const CHECKPOINTS: &str = "checkpoints";
 }
@@ -117,6 +123,7 @@ impl Trainer {
             &dir.join(files::REFERENCES),
             &serde_json::to_string_pretty(&refs).expect("plain numbers"),
         )?;
+        write_machine(dir, &Machine::this())?;
         let log =
             MetricsLog::create(&dir.join(files::METRICS)).map_err(|e| TrainError::file(dir, e))?;
         Self::assemble(cfg, dir, expert, random, refs, log, threads, None, lock)
@@ -132,7 +139,7 @@ impl Trainer {
         let done = iterations_done(last.as_deref())?;
         let log = MetricsLog::resume(&dir.join(files::METRICS), done)
             .map_err(|e| TrainError::file(dir, e))?;
-        Self::assemble(
+        let mut trainer = Self::assemble(
             cfg,
             dir,
             &expert,
@@ -142,7 +149,9 @@ impl Trainer {
             threads,
             last.as_deref(),
             lock,
-        )
+        )?;
+        trainer.machine_change = note_machine(dir, done)?;
+        Ok(trainer)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -233,6 +242,7 @@ impl Trainer {
             refs,
             venv,
             bounds,
+            machine_change: None,
             log,
             events,
             _lock: lock,
@@ -534,6 +544,50 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
 }
 
 /// Writes `text` to `path` atomically (a temporary file, then a rename).
+fn write_machine(dir: &Path, machine: &Machine) -> Result<(), TrainError> {
+    let text = serde_json::to_string_pretty(machine).expect("strings and flags");
+    write_text(&dir.join(files::MACHINE), &(text + "\n"))
+}
+
+/// Compares this machine with the one in `dir`'s `machine.json` (a run from before that file
+/// gets one). If their kernels differ, logs it in `config-changes.log` as from iteration
+/// `done` on, records this machine, and returns the change.
+fn note_machine(dir: &Path, done: usize) -> Result<Option<String>, TrainError> {
+    let path = dir.join(files::MACHINE);
+    let now = Machine::this();
+    let before: Machine = match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text).map_err(|e| {
+            TrainError::Corrupt(format!(
+                "{}: {e}; expected the machine a run trained on, as `cilo train` writes it",
+                path.display()
+            ))
+        })?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            write_machine(dir, &now)?;
+            return Ok(None);
+        }
+        Err(e) => return Err(TrainError::file(&path, e)),
+    };
+    if before.same_kernels(&now) {
+        return Ok(None);
+    }
+    let change = format!(
+        "machine = {} -> {}: its kernels round differently, so from here on the run can differ from one trained on the first machine",
+        before.describe(),
+        now.describe()
+    );
+    let log_path = dir.join(files::CONFIG_CHANGES);
+    let mut log = match std::fs::read_to_string(&log_path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(TrainError::file(&log_path, e)),
+    };
+    log.push_str(&format!("from iteration {done}: {change}\n"));
+    write_text(&log_path, &log)?;
+    write_machine(dir, &now)?;
+    Ok(Some(change))
+}
+
 pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
     crate::run::atomic::write_atomic(path, text.as_bytes()).map_err(|e| TrainError::file(path, e))
 }

@@ -33,8 +33,9 @@ pub struct Args {
     /// Evaluation episodes of each seed's best checkpoint.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
-    /// `key=value` overrides for every run (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// `key=value` overrides for every run, or `TASK:key=value` for one task's runs (repeatable),
+    /// e.g. `--iterations 20 --set HalfCheetah-v5:iterations=30`.
+    #[arg(long = "set", value_name = "[TASK:]KEY=VALUE")]
     set: Vec<String>,
     /// Worker threads of each run (default: the cores divided among the jobs, at least 1).
     #[arg(long)]

@@ -71,8 +71,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     eprintln!("{}: {key} = {from} -> {to}", dir.display());
                 }
             }
-            Trainer::resume(dir, threads)
-                .with_context(|| format!("resuming the run in {}", dir.display()))?
+            let trainer = Trainer::resume(dir, threads)
+                .with_context(|| format!("resuming the run in {}", dir.display()))?;
+            if let Some(change) = &trainer.machine_change {
+                eprintln!("warning: {}: {change}", dir.display());
+            }
+            trainer
         }
         None => {
             let env = args.env.as_deref().expect("clap requires --env");
