@@ -351,20 +351,21 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     let log = dir.join("config-changes.log");
     assert_eq!(read(), Machine::this());
 
+    let resumes_silently = || {
+        let t = Trainer::resume(&dir, 1).unwrap();
+        assert_eq!(t.machine_change, None);
+        drop(t);
+        assert!(!log.exists());
+    };
+
     // Resumed where it was trained: nothing to say.
-    let t = Trainer::resume(&dir, 1).unwrap();
-    assert_eq!(t.machine_change, None);
-    drop(t);
-    assert!(!log.exists());
+    resumes_silently();
 
     // Only the CPU's name differs: the kernels are the same, so nothing is logged either.
     let mut renamed = Machine::this();
     renamed.cpu = "the same chip by another name".into();
     write(&renamed);
-    let t = Trainer::resume(&dir, 1).unwrap();
-    assert_eq!(t.machine_change, None);
-    drop(t);
-    assert!(!log.exists());
+    resumes_silently();
 
     // As if it had been trained on a CPU with other features: reported, logged from the
     // iteration it resumes at, and the file now names the machine that goes on.

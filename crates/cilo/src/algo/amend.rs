@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::state;
-use super::trainer::{files, iterations_done, open_run, write_text};
+use super::trainer::{files, iterations_done, log_changes, open_run, write_text};
 use super::TrainError;
 
 /// Settings a resumed run keeps: they fix its data, its networks' shapes, or what it is. A key
@@ -66,17 +66,12 @@ pub fn amend_run(
     if changes.is_empty() {
         return Ok(changes);
     }
-    let log_path = dir.join(files::CONFIG_CHANGES);
-    let mut log = match std::fs::read_to_string(&log_path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(TrainError::file(&log_path, e)),
-    };
-    for (key, from, to) in &changes {
-        log.push_str(&format!("from iteration {done}: {key} = {from} -> {to}\n"));
-    }
     // The configuration first: it is what the run follows; the log only reports it.
     write_text(&dir.join(files::CONFIG), &amended.to_toml())?;
-    write_text(&log_path, &log)?;
+    let lines: Vec<String> = changes
+        .iter()
+        .map(|(key, from, to)| format!("{key} = {from} -> {to}"))
+        .collect();
+    log_changes(dir, done, &lines)?;
     Ok(changes)
 }

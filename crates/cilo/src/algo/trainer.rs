@@ -576,16 +576,23 @@ fn note_machine(dir: &Path, done: usize) -> Result<Option<String>, TrainError> {
         before.describe(),
         now.describe()
     );
-    let log_path = dir.join(files::CONFIG_CHANGES);
-    let mut log = match std::fs::read_to_string(&log_path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(TrainError::file(&log_path, e)),
-    };
-    log.push_str(&format!("from iteration {done}: {change}\n"));
-    write_text(&log_path, &log)?;
+    log_changes(dir, done, std::slice::from_ref(&change))?;
     write_machine(dir, &now)?;
     Ok(Some(change))
+}
+
+/// Appends `changes` to `dir`'s `config-changes.log`, each as `from iteration {done}: ...`.
+pub(crate) fn log_changes(dir: &Path, done: usize, changes: &[String]) -> Result<(), TrainError> {
+    let path = dir.join(files::CONFIG_CHANGES);
+    let mut log = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(TrainError::file(&path, e)),
+    };
+    for change in changes {
+        log.push_str(&format!("from iteration {done}: {change}\n"));
+    }
+    write_text(&path, &log)
 }
 
 pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
