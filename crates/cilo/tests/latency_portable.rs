@@ -1,5 +1,5 @@
-//! The low-latency predictor's portable kernels (no AVX-512), in a process of their own: the
-//! switch `CILO_NN_NO_AVX512` is read once per process.
+//! The low-latency predictor's portable kernels (no AVX-512, no AVX2), in a process of their
+//! own: the switches `CILO_NN_NO_AVX512` and `CILO_NN_PORTABLE` are read once per process.
 
 use cilo::nn::{FastPredictor, Loss, Model, NetConfig, Precision, TrainConfig};
 use rand::{Rng, SeedableRng};
@@ -8,7 +8,10 @@ use rand_chacha::ChaCha8Rng;
 #[test]
 fn portable_kernels_agree_with_predict() {
     // SAFETY: the only test in this binary, run before any thread reads the environment.
-    unsafe { std::env::set_var("CILO_NN_NO_AVX512", "1") };
+    unsafe {
+        std::env::set_var("CILO_NN_NO_AVX512", "1");
+        std::env::set_var("CILO_NN_PORTABLE", "1");
+    }
     assert!(
         !cilo::nn::sgemm::available(),
         "the AVX-512 kernels are still on"

@@ -1,11 +1,31 @@
-//! The predictor's arithmetic on one panel: AVX-512 kernels and their portable forms.
+//! The predictor's arithmetic on one panel: AVX-512 kernels, AVX2 ones (`avx2.rs`) and their
+//! portable forms.
 //!
 //! Every kernel computes `dst[c] = sum_p x[p] w[c, p]` for the `regs * 16` outputs of one panel
-//! (see [`super::pack`] for the layouts). The portable forms run where AVX-512 is missing or
-//! switched off (`CILO_NN_NO_AVX512`); for int8 they give the same bits as the AVX-512 kernel.
+//! (see [`super::pack`] for the layouts). The AVX2 forms run where AVX-512 is missing or
+//! switched off (`CILO_NN_NO_AVX512`), and give the AVX-512 forms' bits; the portable forms run
+//! without AVX2 (or with `CILO_NN_PORTABLE` set). For int8 all three give the same bits.
 
+#[cfg(target_arch = "x86_64")]
+use super::avx2;
 use super::LANES;
 use crate::nn::sgemm;
+
+/// Whether the AVX2 forms run: AVX-512 is not used, the CPU has AVX2, FMA and F16C, and
+/// `CILO_NN_PORTABLE` is not set.
+fn use_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *OK.get_or_init(|| {
+            !sgemm::available()
+                && avx2::runs_here()
+                && std::env::var_os("CILO_NN_PORTABLE").is_none()
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
 
 /// One panel of f32 weights: `dst[c] = sum_p x[p] w[p * regs * 16 + c]` for `c < regs * 16`.
 ///
@@ -15,6 +35,10 @@ pub(super) unsafe fn panel_f32(w: &[f32], x: &[f32], regs: usize, dst: *mut f32)
     #[cfg(target_arch = "x86_64")]
     if sgemm::available() {
         return simd::panel_f32(w, x, regs, dst);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        return avx2::panel_f32(w, x, regs, dst);
     }
     panel_portable(w, x, regs, dst, |v| v);
 }
@@ -27,6 +51,10 @@ pub(super) unsafe fn panel_f16(w: &[u16], x: &[f32], regs: usize, dst: *mut f32)
     #[cfg(target_arch = "x86_64")]
     if sgemm::available() {
         return simd::panel_f16(w, x, regs, dst);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        return avx2::panel_f16(w, x, regs, dst);
     }
     panel_portable(w, x, regs, dst, |v| half::f16::from_bits(v).to_f32());
 }
@@ -61,6 +89,10 @@ pub(super) unsafe fn panel_bf16(w: &[u32], x: &[f32], regs: usize, dst: *mut f32
     #[cfg(target_arch = "x86_64")]
     if sgemm::available() {
         return simd::panel_bf16(w, x, regs, dst);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        return avx2::panel_bf16(w, x, regs, dst);
     }
     let stride = regs * LANES;
     let out = std::slice::from_raw_parts_mut(dst, stride);
@@ -144,6 +176,10 @@ pub(super) unsafe fn panel_int8(
     #[cfg(target_arch = "x86_64")]
     if vnni() {
         return simd::panel_int8(w, xq, &rescale, regs, dst);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        return avx2::panel_int8(w, xq, &rescale, regs, dst);
     }
     panel_int8_portable(w, xq, &rescale, regs, dst);
 }
@@ -419,6 +455,121 @@ mod tests {
                 bits(&slow),
                 "panel, {inp} inputs, {regs} registers"
             );
+        }
+    }
+
+    /// Random panel inputs: `inp` inputs, `regs` registers.
+    fn panel_case(rng: &mut ChaCha8Rng, inp: usize, regs: usize) -> (Vec<f32>, Vec<f32>) {
+        let x = (0..inp).map(|_| rng.random_range(-1.5..1.5)).collect();
+        let w = (0..inp * regs * LANES)
+            .map(|_| rng.random_range(-0.1..0.1))
+            .collect();
+        (x, w)
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn avx2_kernels_equal_the_other_forms() {
+        if !avx2::runs_here() {
+            eprintln!("no AVX2 + FMA + F16C here: nothing to compare");
+            return;
+        }
+        let avx512 = sgemm::available();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for (inp, regs) in [(512usize, 8usize), (77, 3), (5, 1), (130, 7), (11, 5)] {
+            let (x, w) = panel_case(&mut rng, inp, regs);
+            let stride = regs * LANES;
+            let run = |f: &dyn Fn(*mut f32)| {
+                let mut out = vec![f32::NAN; stride];
+                f(out.as_mut_ptr());
+                out
+            };
+            let close = |got: &[f32], want: &[f32], what: &str| {
+                for (c, (g, w)) in got.iter().zip(want).enumerate() {
+                    assert!(
+                        (g - w).abs() <= 1e-5,
+                        "{what} {inp}x{regs}: output {c}: {g} vs {w}"
+                    );
+                }
+            };
+            // f32 (SAFETY for every call below: the sizes are as the kernels require and the
+            // CPU has the features checked above.)
+            let fast = run(&|d| unsafe { avx2::panel_f32(&w, &x, regs, d) });
+            close(
+                &fast,
+                &run(&|d| unsafe { panel_portable(&w, &x, regs, d, |v| v) }),
+                "f32",
+            );
+            if avx512 {
+                assert_eq!(
+                    bits(&fast),
+                    bits(&run(&|d| unsafe { simd::panel_f32(&w, &x, regs, d) }))
+                );
+            }
+            // f16
+            let h: Vec<u16> = w
+                .iter()
+                .map(|&v| half::f16::from_f32(v).to_bits())
+                .collect();
+            let fast = run(&|d| unsafe { avx2::panel_f16(&h, &x, regs, d) });
+            let widen = |v: u16| half::f16::from_bits(v).to_f32();
+            close(
+                &fast,
+                &run(&|d| unsafe { panel_portable(&h, &x, regs, d, widen) }),
+                "f16",
+            );
+            if avx512 {
+                assert_eq!(
+                    bits(&fast),
+                    bits(&run(&|d| unsafe { simd::panel_f16(&h, &x, regs, d) }))
+                );
+            }
+            // bf16: any words (two bf16 values each).
+            let b: Vec<u32> = (0..inp.div_ceil(2) * stride)
+                .map(|_| {
+                    let hi = half::bf16::from_f32(rng.random_range(-0.1..0.1)).to_bits() as u32;
+                    let lo = half::bf16::from_f32(rng.random_range(-0.1..0.1)).to_bits() as u32;
+                    hi << 16 | lo
+                })
+                .collect();
+            let fast = run(&|d| unsafe { avx2::panel_bf16(&b, &x, regs, d) });
+            let slow = run(&|d| {
+                let out = unsafe { std::slice::from_raw_parts_mut(d, stride) };
+                out.fill(0.0);
+                for (q, xs) in x.chunks(2).enumerate() {
+                    for (o, &wv) in out.iter_mut().zip(&b[q * stride..(q + 1) * stride]) {
+                        *o += xs[0] * f32::from_bits(wv & 0xFFFF_0000);
+                        if let Some(&x1) = xs.get(1) {
+                            *o += x1 * f32::from_bits(wv << 16);
+                        }
+                    }
+                }
+            });
+            close(&fast, &slow, "bf16");
+            if avx512 {
+                assert_eq!(
+                    bits(&fast),
+                    bits(&run(&|d| unsafe { simd::panel_bf16(&b, &x, regs, d) }))
+                );
+            }
+            // int8: the same bits as the portable form.
+            let groups = inp.div_ceil(4);
+            let mut xq = vec![0u32; groups];
+            let sx = quantise_portable(&x, &mut xq);
+            let q: Vec<u32> = (0..groups * stride).map(|_| rng.random()).collect();
+            let scale: Vec<f32> = (0..stride).map(|_| rng.random_range(0.0..0.01)).collect();
+            let offset_sum: Vec<i32> = (0..stride).map(|_| rng.random_range(-9999..9999)).collect();
+            let rescale = Rescale {
+                scale: &scale,
+                offset_sum: &offset_sum,
+                input_scale: sx,
+            };
+            let fast = run(&|d| unsafe { avx2::panel_int8(&q, &xq, &rescale, regs, d) });
+            let slow = run(&|d| unsafe { panel_int8_portable(&q, &xq, &rescale, regs, d) });
+            assert_eq!(bits(&fast), bits(&slow), "int8 {inp}x{regs}");
         }
     }
 }

@@ -22,6 +22,8 @@
 //! moved P by more than the episodes' noise on the policies measured (README, Performance).
 //! Training and the reported results never use them.
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 mod kernels;
 mod pack;
 
