@@ -394,4 +394,17 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     std::fs::write(&file, "{\"cpu\": 3}").unwrap();
     let e = Trainer::resume(&dir, 1).err().expect("refused").to_string();
     assert!(e.contains("machine.json") && e.contains("expected"), "{e}");
+
+    // A finished run reopened elsewhere trains nothing more: nothing is logged, and the file
+    // still names the machine that trained it.
+    write(&Machine::this());
+    let mut t = Trainer::resume(&dir, 1).unwrap();
+    t.run_for(1, |_| {}).unwrap();
+    drop(t);
+    write(&other);
+    let t = Trainer::resume(&dir, 1).unwrap();
+    assert_eq!(t.machine_change, None);
+    drop(t);
+    assert_eq!(std::fs::read_to_string(&log).unwrap(), text);
+    assert_eq!(read(), other);
 }

@@ -130,7 +130,8 @@ impl Trainer {
     }
 
     /// Reopens the run in `dir` at its last checkpoint (or at the start if it has none).
-    /// Refused while another process trains it.
+    /// Refused while another process trains it. If iterations remain and this machine's
+    /// kernels differ from the last one's, the change is logged (see [`Trainer::machine_change`]).
     pub fn resume(dir: &Path, threads: usize) -> Result<Trainer, TrainError> {
         // Read first (which fails on a directory that holds no run), then locked before any write.
         let (cfg, expert, random, refs) = open_run(dir)?;
@@ -150,7 +151,10 @@ impl Trainer {
             last.as_deref(),
             lock,
         )?;
-        trainer.machine_change = note_machine(dir, done)?;
+        // A finished run trains nothing more here, so the machine it ran on stays on record.
+        if done < trainer.cfg.iterations {
+            trainer.machine_change = note_machine(dir, done)?;
+        }
         Ok(trainer)
     }
 
