@@ -232,7 +232,7 @@ fn step<T: Scalar>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T], row: usiz
 
 /// Adds the top level of the filled rows of the chunk and empties it.
 #[inline(always)]
-fn flush<T: Scalar, const AVX512: bool>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T]) {
+fn flush<T: Scalar, const WIDTH: u8>(lay: &Layout, ws: &mut Workspace<T>, sig: &mut [T]) {
     let rows = ws.rows;
     if rows == 0 {
         return;
@@ -241,20 +241,32 @@ fn flush<T: Scalar, const AVX512: bool>(lay: &Layout, ws: &mut Workspace<T>, sig
     let k = lay.depth;
     let m = lay.offsets[k - 1] - lay.offsets[k - 2];
     let top = &mut sig[lay.offsets[k - 1]..];
-    // Internal order: top[j*m + w] += sum_t h[t, j] q[t, w]. With AVX-512, a register-blocked
-    // kernel (faster here than a general GEMM for these thin shapes); else `matrixmultiply`.
-    if AVX512 {
-        // SAFETY: `AVX512` is only true inside `simd::run_avx512`, which runs only on CPUs with
-        // avx512f; slice shapes are asserted inside.
+    // Internal order: top[j*m + w] += sum_t h[t, j] q[t, w]. With AVX-512 or AVX2, a
+    // register-blocked kernel (`topgemm`), faster than a general GEMM for these thin shapes
+    // (on AVX2, W2 of `cilo bench sig` took 126 ms through `matrixmultiply`, whose packing and
+    // per-call buffers cost more than the arithmetic, and 39 ms through the kernel); else
+    // `matrixmultiply`.
+    if WIDTH == AVX512 {
+        // SAFETY: `WIDTH` is `AVX512` only inside `simd::run_avx512`, which runs only on CPUs
+        // with avx512f; slice shapes are asserted inside.
         unsafe { T::top_update_avx512(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
+    } else if WIDTH == AVX2 {
+        // SAFETY: `WIDTH` is `AVX2` only inside `simd::run_avx2`, which runs only on CPUs with
+        // avx2 and fma; slice shapes are asserted inside.
+        unsafe { T::top_update_avx2(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
     } else {
         T::gemm_acc(d, rows, m, &ws.h, (1, d), &ws.q, (ws.qs, 1), top, (m, 1));
     }
     ws.rows = 0;
 }
 
+/// [`run_chunks`]'s widths: no SIMD kernel of its own, AVX2, AVX-512.
+const PORTABLE: u8 = 0;
+const AVX2: u8 = 1;
+const AVX512: u8 = 2;
+
 #[inline(always)]
-fn run_chunks<T: Scalar, const AVX512: bool>(
+fn run_chunks<T: Scalar, const WIDTH: u8>(
     lay: &Layout,
     ws: &mut Workspace<T>,
     sig: &mut [T],
@@ -272,11 +284,11 @@ fn run_chunks<T: Scalar, const AVX512: bool>(
         step(lay, ws, sig, r);
         ws.rows += 1;
         if ws.rows == ws.chunk {
-            flush::<T, AVX512>(lay, ws, sig);
+            flush::<T, WIDTH>(lay, ws, sig);
         }
         prev = p;
     }
-    flush::<T, AVX512>(lay, ws, sig);
+    flush::<T, WIDTH>(lay, ws, sig);
 }
 
 /// Folds the segments `start -> points[0] -> points[1] -> ...` into `sig`, which is in
@@ -313,7 +325,7 @@ pub(crate) fn extend_internal<T: Scalar>(
             return;
         }
     }
-    run_chunks::<T, false>(lay, ws, sig, start, points);
+    run_chunks::<T, PORTABLE>(lay, ws, sig, start, points);
 }
 
 /// [`extend_internal`] on a signature in public order.
@@ -369,7 +381,7 @@ pub(crate) mod simd {
         start: &[T],
         points: &[T],
     ) {
-        run_chunks::<T, true>(lay, ws, sig, start, points)
+        run_chunks::<T, { super::AVX512 }>(lay, ws, sig, start, points)
     }
 
     /// The kernel compiled with AVX2.
@@ -384,6 +396,6 @@ pub(crate) mod simd {
         start: &[T],
         points: &[T],
     ) {
-        run_chunks::<T, false>(lay, ws, sig, start, points)
+        run_chunks::<T, { super::AVX2 }>(lay, ws, sig, start, points)
     }
 }

@@ -15,7 +15,8 @@
 //! Chen's identity, one segment at a time, in place (highest level first, Horner's rule).
 //! Nearly all the arithmetic is the top level; it is accumulated over chunks of segments as
 //! one small matrix product per chunk (see the `kernel` module), with a register-blocked
-//! AVX-512 kernel, or `matrixmultiply`'s GEMM without AVX-512. For batches of small
+//! AVX-512 or AVX2 kernel (the same order of operations in both), or `matrixmultiply`'s GEMM
+//! without either. For batches of small
 //! signatures (at most 512 numbers, e.g. `d = 4`, depth 4) a lane kernel computes 8 (`f64`)
 //! or 16 (`f32`) paths at once, one per SIMD lane. SIMD code is chosen at run time
 //! (AVX-512, AVX2, or portable), so binaries stay portable; [`set_max_simd_level`] caps it.

@@ -84,6 +84,21 @@ pub trait Scalar:
         d: usize,
         rows: usize,
     );
+    /// [`Scalar::top_update_avx512`] with AVX2 and FMA (the same bits).
+    ///
+    /// # Safety
+    /// The CPU must support avx2 and fma (slice shapes are asserted).
+    #[doc(hidden)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn top_update_avx2(
+        top: &mut [Self],
+        m: usize,
+        q: &[Self],
+        qs: usize,
+        h: &[Self],
+        d: usize,
+        rows: usize,
+    );
     /// Top-level update of the lane kernel with AVX-512: `top[j][w] += sum_t q[t][w] h[t][j]`.
     ///
     /// # Safety
@@ -102,8 +117,29 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $gemm:ident, $rows:ident, $flush:ident, $top:ident) => {
+    ($t:ty, $gemm:ident, $rows:ident, $flush:ident, $top:ident, $top2:ident) => {
         impl Scalar for $t {
+            #[inline(always)]
+            unsafe fn top_update_avx2(
+                top: &mut [Self],
+                m: usize,
+                q: &[Self],
+                qs: usize,
+                h: &[Self],
+                d: usize,
+                rows: usize,
+            ) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the caller guarantees avx2 and fma; slice shapes are asserted inside.
+                unsafe {
+                    crate::topgemm::$top2(top, m, q, qs, h, d, rows)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (top, m, q, qs, h, d, rows);
+                    unreachable!("AVX2 only exists on x86_64")
+                }
+            }
             #[inline(always)]
             unsafe fn top_update_avx512(
                 top: &mut [Self],
@@ -225,12 +261,14 @@ impl_scalar!(
     sgemm,
     lane_outer_avx512_f32,
     lane_flush_avx512_f32,
-    top_update_avx512_f32
+    top_update_avx512_f32,
+    top_update_avx2_f32
 );
 impl_scalar!(
     f64,
     dgemm,
     lane_outer_avx512_f64,
     lane_flush_avx512_f64,
-    top_update_avx512_f64
+    top_update_avx512_f64,
+    top_update_avx2_f64
 );
