@@ -249,11 +249,11 @@ fn flush<T: Scalar, const WIDTH: u8>(lay: &Layout, ws: &mut Workspace<T>, sig: &
     if WIDTH == AVX512 {
         // SAFETY: `WIDTH` is `AVX512` only inside `simd::run_avx512`, which runs only on CPUs
         // with avx512f; slice shapes are asserted inside.
-        unsafe { T::top_update_avx512(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
+        unsafe { T::top_update_simd::<true>(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
     } else if WIDTH == AVX2 {
         // SAFETY: `WIDTH` is `AVX2` only inside `simd::run_avx2`, which runs only on CPUs with
         // avx2 and fma; slice shapes are asserted inside.
-        unsafe { T::top_update_avx2(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
+        unsafe { T::top_update_simd::<false>(top, m, &ws.q, ws.qs, &ws.h, d, rows) };
     } else {
         T::gemm_acc(d, rows, m, &ws.h, (1, d), &ws.q, (ws.qs, 1), top, (m, 1));
     }

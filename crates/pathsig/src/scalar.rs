@@ -68,29 +68,15 @@ pub trait Scalar:
         f: &[Self],
         mode: crate::lanes::OuterMode<'_, Self>,
     );
-    /// Top-level update of the scalar kernel with AVX-512:
+    /// Top-level update of the scalar kernel with AVX-512 (`AVX512`) or AVX2 and FMA (not
+    /// `AVX512`), the same bits either way:
     /// `top[j*m + w] += sum_{t < rows} h[t*d + j] * q[t*qs + w]`.
     ///
     /// # Safety
-    /// The CPU must support avx512f (slice shapes are asserted).
+    /// The CPU must support avx512f, or avx2 and fma (slice shapes are asserted).
     #[doc(hidden)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn top_update_avx512(
-        top: &mut [Self],
-        m: usize,
-        q: &[Self],
-        qs: usize,
-        h: &[Self],
-        d: usize,
-        rows: usize,
-    );
-    /// [`Scalar::top_update_avx512`] with AVX2 and FMA (the same bits).
-    ///
-    /// # Safety
-    /// The CPU must support avx2 and fma (slice shapes are asserted).
-    #[doc(hidden)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn top_update_avx2(
+    unsafe fn top_update_simd<const AVX512: bool>(
         top: &mut [Self],
         m: usize,
         q: &[Self],
@@ -120,7 +106,7 @@ macro_rules! impl_scalar {
     ($t:ty, $gemm:ident, $rows:ident, $flush:ident, $top:ident, $top2:ident) => {
         impl Scalar for $t {
             #[inline(always)]
-            unsafe fn top_update_avx2(
+            unsafe fn top_update_simd<const AVX512: bool>(
                 top: &mut [Self],
                 m: usize,
                 q: &[Self],
@@ -130,35 +116,19 @@ macro_rules! impl_scalar {
                 rows: usize,
             ) {
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: the caller guarantees avx2 and fma; slice shapes are asserted inside.
+                // SAFETY: the caller guarantees the features of the kernel chosen; slice
+                // shapes are asserted inside.
                 unsafe {
-                    crate::topgemm::$top2(top, m, q, qs, h, d, rows)
+                    if AVX512 {
+                        crate::topgemm::$top(top, m, q, qs, h, d, rows)
+                    } else {
+                        crate::topgemm::$top2(top, m, q, qs, h, d, rows)
+                    }
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
                     let _ = (top, m, q, qs, h, d, rows);
-                    unreachable!("AVX2 only exists on x86_64")
-                }
-            }
-            #[inline(always)]
-            unsafe fn top_update_avx512(
-                top: &mut [Self],
-                m: usize,
-                q: &[Self],
-                qs: usize,
-                h: &[Self],
-                d: usize,
-                rows: usize,
-            ) {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
-                unsafe {
-                    crate::topgemm::$top(top, m, q, qs, h, d, rows)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                {
-                    let _ = (top, m, q, qs, h, d, rows);
-                    unreachable!("AVX-512 only exists on x86_64")
+                    unreachable!("AVX-512 and AVX2 only exist on x86_64")
                 }
             }
             #[inline(always)]
