@@ -56,23 +56,35 @@ unsafe fn group<const R: usize>(x: &[f32], dst: *mut f32, load: impl Fn(usize, u
     }
 }
 
-/// [`super::kernels::panel_f32`].
-///
-/// # Safety
-/// [`runs_here`]; sizes as [`super::kernels::panel_f32`].
-#[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn panel_f32(w: &[f32], x: &[f32], regs: usize, dst: *mut f32) {
+/// Runs [`group`] over a panel's register groups, `widen(ptr)` reading 8 weights as f32.
+#[inline(always)]
+unsafe fn panel<W>(
+    w: &[W],
+    x: &[f32],
+    regs: usize,
+    dst: *mut f32,
+    widen: impl Fn(*const W) -> __m256 + Copy,
+) {
     debug_assert!(w.len() >= x.len() * regs * 16);
     let stride = regs * 16;
     macro_rules! go {
         ($r:literal, $r0:expr) => {{
             let wp = w.as_ptr().add($r0 * 16);
             group::<$r>(x, dst.add($r0 * 16), |p, h| {
-                _mm256_loadu_ps(wp.add(p * stride + h * 8))
+                widen(wp.add(p * stride + h * 8))
             })
         }};
     }
     by_groups!(regs, go)
+}
+
+/// [`super::kernels::panel_f32`].
+///
+/// # Safety
+/// [`runs_here`]; sizes as [`super::kernels::panel_f32`].
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn panel_f32(w: &[f32], x: &[f32], regs: usize, dst: *mut f32) {
+    panel(w, x, regs, dst, |p| _mm256_loadu_ps(p))
 }
 
 /// [`super::kernels::panel_f16`].
@@ -81,17 +93,9 @@ pub(super) unsafe fn panel_f32(w: &[f32], x: &[f32], regs: usize, dst: *mut f32)
 /// [`runs_here`]; sizes as [`super::kernels::panel_f16`].
 #[target_feature(enable = "avx2,fma,f16c")]
 pub(super) unsafe fn panel_f16(w: &[u16], x: &[f32], regs: usize, dst: *mut f32) {
-    debug_assert!(w.len() >= x.len() * regs * 16);
-    let stride = regs * 16;
-    macro_rules! go {
-        ($r:literal, $r0:expr) => {{
-            let wp = w.as_ptr().add($r0 * 16);
-            group::<$r>(x, dst.add($r0 * 16), |p, h| {
-                _mm256_cvtph_ps(_mm_loadu_si128(wp.add(p * stride + h * 8) as *const __m128i))
-            })
-        }};
-    }
-    by_groups!(regs, go)
+    panel(w, x, regs, dst, |p| {
+        _mm256_cvtph_ps(_mm_loadu_si128(p as *const __m128i))
+    })
 }
 
 /// [`super::kernels::panel_bf16`]: each weight word holds input `2q` in its high half and `2q + 1` in

@@ -94,6 +94,14 @@ pub(super) unsafe fn panel_bf16(w: &[u32], x: &[f32], regs: usize, dst: *mut f32
     if use_avx2() {
         return avx2::panel_bf16(w, x, regs, dst);
     }
+    panel_bf16_portable(w, x, regs, dst);
+}
+
+/// [`panel_bf16`] without SIMD.
+///
+/// # Safety
+/// As [`panel_bf16`].
+unsafe fn panel_bf16_portable(w: &[u32], x: &[f32], regs: usize, dst: *mut f32) {
     let stride = regs * LANES;
     let out = std::slice::from_raw_parts_mut(dst, stride);
     out.fill(0.0);
@@ -415,6 +423,13 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// A [`Rescale`]'s per-output scales and offset sums, at random, for `stride` outputs.
+    fn random_rescale(rng: &mut ChaCha8Rng, stride: usize) -> (Vec<f32>, Vec<i32>) {
+        let scale = (0..stride).map(|_| rng.random_range(0.0..0.01)).collect();
+        let offset_sum = (0..stride).map(|_| rng.random_range(-9999..9999)).collect();
+        (scale, offset_sum)
+    }
+
     #[test]
     fn int8_kernels_equal_the_portable_forms() {
         if !vnni() {
@@ -435,8 +450,7 @@ mod tests {
             );
             let stride = regs * LANES;
             let w: Vec<u32> = (0..groups * stride).map(|_| rng.random()).collect();
-            let scale: Vec<f32> = (0..stride).map(|_| rng.random_range(0.0..0.01)).collect();
-            let offset_sum: Vec<i32> = (0..stride).map(|_| rng.random_range(-9999..9999)).collect();
+            let (scale, offset_sum) = random_rescale(&mut rng, stride);
             let rescale = Rescale {
                 scale: &scale,
                 offset_sum: &offset_sum,
@@ -536,18 +550,7 @@ mod tests {
                 })
                 .collect();
             let fast = run(&|d| unsafe { avx2::panel_bf16(&b, &x, regs, d) });
-            let slow = run(&|d| {
-                let out = unsafe { std::slice::from_raw_parts_mut(d, stride) };
-                out.fill(0.0);
-                for (q, xs) in x.chunks(2).enumerate() {
-                    for (o, &wv) in out.iter_mut().zip(&b[q * stride..(q + 1) * stride]) {
-                        *o += xs[0] * f32::from_bits(wv & 0xFFFF_0000);
-                        if let Some(&x1) = xs.get(1) {
-                            *o += x1 * f32::from_bits(wv << 16);
-                        }
-                    }
-                }
-            });
+            let slow = run(&|d| unsafe { panel_bf16_portable(&b, &x, regs, d) });
             close(&fast, &slow, "bf16");
             if avx512 {
                 assert_eq!(
@@ -560,8 +563,7 @@ mod tests {
             let mut xq = vec![0u32; groups];
             let sx = quantise_portable(&x, &mut xq);
             let q: Vec<u32> = (0..groups * stride).map(|_| rng.random()).collect();
-            let scale: Vec<f32> = (0..stride).map(|_| rng.random_range(0.0..0.01)).collect();
-            let offset_sum: Vec<i32> = (0..stride).map(|_| rng.random_range(-9999..9999)).collect();
+            let (scale, offset_sum) = random_rescale(&mut rng, stride);
             let rescale = Rescale {
                 scale: &scale,
                 offset_sum: &offset_sum,
