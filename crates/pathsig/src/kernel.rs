@@ -260,10 +260,11 @@ fn flush<T: Scalar, const WIDTH: u8>(lay: &Layout, ws: &mut Workspace<T>, sig: &
     ws.rows = 0;
 }
 
-/// [`run_chunks`]'s widths: no SIMD kernel of its own, AVX2, AVX-512.
-const PORTABLE: u8 = 0;
-const AVX2: u8 = 1;
-const AVX512: u8 = 2;
+/// The kernels' widths (of [`run_chunks`] and the lane kernel): no SIMD kernel of its own,
+/// AVX2, AVX-512.
+pub(crate) const PORTABLE: u8 = 0;
+pub(crate) const AVX2: u8 = 1;
+pub(crate) const AVX512: u8 = 2;
 
 #[inline(always)]
 fn run_chunks<T: Scalar, const WIDTH: u8>(

@@ -3,11 +3,17 @@
 //! When the whole signature is small (a few hundred numbers, e.g. `d = 4`, depth 4), the
 //! per-segment loops of [`crate::kernel`] are too short to vectorise. Here every signature
 //! element is a `[T; N]` holding that element for `N` different paths (`N = 64 / size_of::<T>()`,
-//! one 512-bit register), so each Horner step is a loop over full-width vector operations
-//! and the state of `N` paths stays in the L1 cache. Every level is updated per segment with
-//! Horner's rule (highest level first, in place), in the kernel's internal word order.
+//! one 512-bit register or two 256-bit ones), so each Horner step is a loop over full-width
+//! vector operations and the state of `N` paths stays in the L1 cache. Every level is updated
+//! per segment with Horner's rule (highest level first, in place), in the kernel's internal
+//! word order. The outer products and the top-level update have explicit AVX-512 and AVX2
+//! forms, which give the same bits (each lane's multiply-adds in the same order); without
+//! either, portable loops. For the common small shapes the dimension is a constant, so the
+//! loops over it unroll (on AVX2, W5 of `cilo bench sig` went from 34 ms, the portable loops
+//! compiled for AVX2, to 10 ms).
 
 use crate::aligned::AlignedBuf;
+use crate::kernel::{AVX2, AVX512, PORTABLE};
 use crate::layout::Layout;
 use crate::scalar::Scalar;
 
@@ -38,18 +44,21 @@ pub enum OuterMode<'a, T> {
     Base(&'a [T]),
 }
 
-macro_rules! lane_outer_avx512 {
-    ($name:ident, $t:ty, $lanes:literal, $load:ident, $store:ident, $add:ident, $mul:ident, $fma:ident) => {
-        /// The lane kernel's outer product for `$t` with AVX-512: for every element `w` of
-        /// `s` and `a` (`N` lanes each) and every lane vector `f_j` of `f`,
-        /// `out[j][w] = (s[w] + a[w]) * f_j`, or `+=` when `acc`.
+macro_rules! lane_outer {
+    ($feature:literal, $name:ident, $t:ty, $lanes:literal, $w:literal, $load:ident, $store:ident, $add:ident, $mul:ident, $fma:ident) => {
+        /// The lane kernel's outer product for `$t` with explicit SIMD (`$feature`, `$w` lanes
+        /// a register): for every element `w` of `s` and `a` (`N` lanes each) and every lane
+        /// vector `f_j` of `f`, `out[j][w] = (s[w] + a[w]) * f_j`, combined with the
+        /// destination as `mode` says. Each lane's arithmetic is the same in every form. `D`
+        /// is the number of vectors in `f` when non-zero (so the loop over them unrolls), else
+        /// read from `f`.
         ///
         /// # Safety
-        /// The CPU must support avx512f (the slice shapes are asserted).
+        /// The CPU must support the features `$feature` (the slice shapes are asserted).
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx512f")]
+        #[target_feature(enable = $feature)]
         #[inline]
-        pub(crate) unsafe fn $name(
+        pub(crate) unsafe fn $name<const D: usize>(
             out: &mut [$t],
             s: &[$t],
             a: &[$t],
@@ -58,29 +67,32 @@ macro_rules! lane_outer_avx512 {
         ) {
             use std::arch::x86_64::*;
             const N: usize = $lanes;
+            const W: usize = $w;
             let len = s.len() / N;
-            let d = f.len() / N;
+            let d = if D > 0 { D } else { f.len() / N };
             assert!(s.len() == len * N && a.len() >= len * N && f.len() == d * N);
             assert!(out.len() == len * d * N);
             if let OuterMode::Base(b) = mode {
                 assert!(b.len() == out.len());
             }
             let (o, sp, ap, fp) = (out.as_mut_ptr(), s.as_ptr(), a.as_ptr(), f.as_ptr());
-            // SAFETY: `w < len`, `j < d`, so every access is inside the slices checked above;
-            // the unaligned load/store forms are used.
+            // SAFETY: `w < len`, `j < d`, `r < N / W`, so every access is inside the slices
+            // checked above; the unaligned load/store forms are used.
             unsafe {
                 for w in 0..len {
-                    let t = $add($load(sp.add(w * N)), $load(ap.add(w * N)));
-                    for j in 0..d {
-                        let fj = $load(fp.add(j * N));
-                        let at = (j * len + w) * N;
-                        let dst = o.add(at);
-                        let r = match mode {
-                            OuterMode::Set => $mul(t, fj),
-                            OuterMode::Acc => $fma(t, fj, $load(dst)),
-                            OuterMode::Base(b) => $fma(t, fj, $load(b.as_ptr().add(at))),
-                        };
-                        $store(dst, r);
+                    for r in 0..N / W {
+                        let t = $add($load(sp.add(w * N + r * W)), $load(ap.add(w * N + r * W)));
+                        for j in 0..d {
+                            let fj = $load(fp.add(j * N + r * W));
+                            let at = (j * len + w) * N + r * W;
+                            let dst = o.add(at);
+                            let v = match mode {
+                                OuterMode::Set => $mul(t, fj),
+                                OuterMode::Acc => $fma(t, fj, $load(dst)),
+                                OuterMode::Base(b) => $fma(t, fj, $load(b.as_ptr().add(at))),
+                            };
+                            $store(dst, v);
+                        }
                     }
                 }
             }
@@ -88,45 +100,63 @@ macro_rules! lane_outer_avx512 {
     };
 }
 
-macro_rules! lane_flush_avx512 {
-    ($name:ident, $t:ty, $lanes:literal, $vec:ty, $zero:ident, $load:ident, $store:ident, $fma:ident) => {
-        /// The lane kernel's top-level update for `$t` with AVX-512: `top[j][w] +=
-        /// sum_{t < rows} q[t][w] * h[t][j]`, each element one register of lanes; `top` has `d`
-        /// rows of `m` elements, `q` is `(rows, m)` and `h` is `(rows, d)`.
+macro_rules! lane_flush {
+    ($feature:literal, $name:ident, $t:ty, $lanes:literal, $w:literal, $vec:ty, $zero:ident, $load:ident, $store:ident, $fma:ident) => {
+        /// The lane kernel's top-level update for `$t` with explicit SIMD (`$feature`, `$w`
+        /// lanes a register): `top[j][w] += sum_{t < rows} q[t][w] * h[t][j]`, each element
+        /// `N` lanes; `top` has `d` rows of `m` elements, `q` is `(rows, m)` and `h` is
+        /// `(rows, d)`. The sum runs over `t` in order in every form. `D`, when non-zero, is
+        /// `d` as a constant.
         ///
         /// # Safety
-        /// The CPU must support avx512f (the slice shapes are asserted).
+        /// The CPU must support the features `$feature` (the slice shapes are asserted).
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx512f")]
+        #[target_feature(enable = $feature)]
         #[inline]
-        pub(crate) unsafe fn $name(top: &mut [$t], q: &[$t], h: &[$t], rows: usize, d: usize) {
+        pub(crate) unsafe fn $name<const D: usize>(
+            top: &mut [$t],
+            q: &[$t],
+            h: &[$t],
+            rows: usize,
+            d: usize,
+        ) {
             use std::arch::x86_64::*;
             const N: usize = $lanes;
+            const W: usize = $w;
+            const R: usize = N / W;
+            assert!(D == 0 || D == d);
+            let d = if D > 0 { D } else { d };
             assert!(rows <= LANE_CHUNK && d > 0 && top.len() % (d * N) == 0);
             let m = top.len() / (d * N);
             assert!(q.len() >= rows * m * N && h.len() >= rows * d * N);
             let (o, qp, hp) = (top.as_mut_ptr(), q.as_ptr(), h.as_ptr());
-            // SAFETY: `w < m`, `j < d`, `t < rows`: every access is inside the slices checked
-            // above; the unaligned load/store forms are used.
+            // SAFETY: `w < m`, `j < d`, `t < rows`, `r < R`: every access is inside the
+            // slices checked above; the unaligned load/store forms are used.
             unsafe {
-                let mut qv: [$vec; LANE_CHUNK] = [$zero(); LANE_CHUNK];
+                let mut qv: [[$vec; R]; LANE_CHUNK] = [[$zero(); R]; LANE_CHUNK];
                 for w in 0..m {
                     for t in 0..rows {
-                        qv[t] = $load(qp.add((t * m + w) * N));
+                        for r in 0..R {
+                            qv[t][r] = $load(qp.add((t * m + w) * N + r * W));
+                        }
                     }
                     for j in 0..d {
-                        let dst = o.add((j * m + w) * N);
-                        let mut acc = $load(dst);
-                        if rows == LANE_CHUNK {
-                            for t in 0..LANE_CHUNK {
-                                acc = $fma(qv[t], $load(hp.add((t * d + j) * N)), acc);
+                        for r in 0..R {
+                            let dst = o.add((j * m + w) * N + r * W);
+                            let mut acc = $load(dst);
+                            if rows == LANE_CHUNK {
+                                for t in 0..LANE_CHUNK {
+                                    acc =
+                                        $fma(qv[t][r], $load(hp.add((t * d + j) * N + r * W)), acc);
+                                }
+                            } else {
+                                for t in 0..rows {
+                                    acc =
+                                        $fma(qv[t][r], $load(hp.add((t * d + j) * N + r * W)), acc);
+                                }
                             }
-                        } else {
-                            for t in 0..rows {
-                                acc = $fma(qv[t], $load(hp.add((t * d + j) * N)), acc);
-                            }
+                            $store(dst, acc);
                         }
-                        $store(dst, acc);
                     }
                 }
             }
@@ -134,9 +164,11 @@ macro_rules! lane_flush_avx512 {
     };
 }
 
-lane_flush_avx512!(
+lane_flush!(
+    "avx512f",
     lane_flush_avx512_f64,
     f64,
+    8,
     8,
     __m512d,
     _mm512_setzero_pd,
@@ -144,9 +176,11 @@ lane_flush_avx512!(
     _mm512_storeu_pd,
     _mm512_fmadd_pd
 );
-lane_flush_avx512!(
+lane_flush!(
+    "avx512f",
     lane_flush_avx512_f32,
     f32,
+    16,
     16,
     __m512,
     _mm512_setzero_ps,
@@ -154,10 +188,36 @@ lane_flush_avx512!(
     _mm512_storeu_ps,
     _mm512_fmadd_ps
 );
+lane_flush!(
+    "avx2,fma",
+    lane_flush_avx2_f64,
+    f64,
+    8,
+    4,
+    __m256d,
+    _mm256_setzero_pd,
+    _mm256_loadu_pd,
+    _mm256_storeu_pd,
+    _mm256_fmadd_pd
+);
+lane_flush!(
+    "avx2,fma",
+    lane_flush_avx2_f32,
+    f32,
+    16,
+    8,
+    __m256,
+    _mm256_setzero_ps,
+    _mm256_loadu_ps,
+    _mm256_storeu_ps,
+    _mm256_fmadd_ps
+);
 
-lane_outer_avx512!(
+lane_outer!(
+    "avx512f",
     lane_outer_avx512_f64,
     f64,
+    8,
     8,
     _mm512_loadu_pd,
     _mm512_storeu_pd,
@@ -165,15 +225,41 @@ lane_outer_avx512!(
     _mm512_mul_pd,
     _mm512_fmadd_pd
 );
-lane_outer_avx512!(
+lane_outer!(
+    "avx512f",
     lane_outer_avx512_f32,
     f32,
+    16,
     16,
     _mm512_loadu_ps,
     _mm512_storeu_ps,
     _mm512_add_ps,
     _mm512_mul_ps,
     _mm512_fmadd_ps
+);
+lane_outer!(
+    "avx2,fma",
+    lane_outer_avx2_f64,
+    f64,
+    8,
+    4,
+    _mm256_loadu_pd,
+    _mm256_storeu_pd,
+    _mm256_add_pd,
+    _mm256_mul_pd,
+    _mm256_fmadd_pd
+);
+lane_outer!(
+    "avx2,fma",
+    lane_outer_avx2_f32,
+    f32,
+    16,
+    8,
+    _mm256_loadu_ps,
+    _mm256_storeu_ps,
+    _mm256_add_ps,
+    _mm256_mul_ps,
+    _mm256_fmadd_ps
 );
 
 /// Scratch and state for one group of `N` paths. Every buffer is flat: element `e` of a
@@ -214,9 +300,9 @@ impl<T: Scalar, const N: usize> LaneWorkspace<T, N> {
 
 /// `out[j][w] = (s[w] + a[w]) * f_j`, combined with the destination as `mode` says, for every
 /// element `w` of `s` and lane vector `f_j` of `f`; rows of `out` have `s.len()` values.
-/// AVX-512 when `AVX512`.
+/// With the explicit AVX-512 or AVX2 forms when `WIDTH` says so.
 #[inline(always)]
-fn outer<T: Scalar, const N: usize, const AVX512: bool>(
+fn outer<T: Scalar, const N: usize, const WIDTH: u8, const D: usize>(
     out: &mut [T],
     s: &[T],
     a: &[T],
@@ -225,10 +311,16 @@ fn outer<T: Scalar, const N: usize, const AVX512: bool>(
     mode: OuterMode<'_, T>,
 ) {
     let len = s.len();
-    if AVX512 {
-        // SAFETY: `AVX512` is only true inside `run_group_avx512`, which runs only on CPUs
+    if WIDTH == AVX512 {
+        // SAFETY: `WIDTH` is `AVX512` only inside `run_group_avx512`, which runs only on CPUs
         // with avx512f and with `N` lanes filling a 512-bit register; shapes are asserted.
-        unsafe { T::lane_outer_avx512(out, s, &a[..len], f, mode) };
+        unsafe { T::lane_outer_simd::<true, D>(out, s, &a[..len], f, mode) };
+        return;
+    }
+    if WIDTH == AVX2 {
+        // SAFETY: `WIDTH` is `AVX2` only inside `run_group_avx2`, which runs only on CPUs
+        // with avx2 and fma and with `N` lanes filling two 256-bit registers.
+        unsafe { T::lane_outer_simd::<false, D>(out, s, &a[..len], f, mode) };
         return;
     }
     let tmp = &mut tmp[..len];
@@ -294,7 +386,7 @@ impl<const D: usize, const K: usize> Dims<'_, D, K> {
 /// Horner's rule for level `m` up to its last factor (see [`crate::kernel`]): leaves a level
 /// `top + 1` tensor in `ws.a`, for the segment in row `row` of `ws.hs`.
 #[inline(always)]
-fn horner<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+fn horner<T: Scalar, const N: usize, const WIDTH: u8, const D: usize, const K: usize>(
     lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     row: usize,
@@ -314,7 +406,7 @@ fn horner<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K
         }
         let si = &ws.sig[lay.off(i - 1) * N..lay.off(i) * N];
         let out_len = si.len() * d;
-        outer::<T, N, AVX512>(
+        outer::<T, N, WIDTH, D>(
             &mut ws.b[..out_len],
             si,
             &ws.a,
@@ -329,7 +421,7 @@ fn horner<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K
 /// One segment (increments in row `row` of `ws.hs`) for all lanes: stores `Q_t` in row `row`
 /// of `ws.qs` and updates levels `1..k` in place.
 #[inline(always)]
-fn step<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+fn step<T: Scalar, const N: usize, const WIDTH: u8, const D: usize, const K: usize>(
     lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     row: usize,
@@ -347,7 +439,7 @@ fn step<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: 
             *q = x + y * c;
         }
     } else {
-        horner::<T, N, AVX512, D, K>(lay, ws, row, k, k - 3);
+        horner::<T, N, WIDTH, D, K>(lay, ws, row, k, k - 3);
         let h = &ws.hs[row * d * N..(row + 1) * d * N];
         let c = ws.recip[2];
         for (hc, &x) in ws.hc.iter_mut().zip(h) {
@@ -356,15 +448,15 @@ fn step<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: 
         let q = &mut ws.qs[row * ml * N..(row + 1) * ml * N];
         let sk1 = &ws.sig[lay.off(k - 2) * N..lay.off(k - 1) * N];
         let sk2 = &ws.sig[lay.off(k - 3) * N..lay.off(k - 2) * N];
-        outer::<T, N, AVX512>(q, sk2, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Base(sk1));
+        outer::<T, N, WIDTH, D>(q, sk2, &ws.a, &mut ws.tmp, &ws.hc, OuterMode::Base(sk1));
     }
     for m in (2..k).rev() {
-        horner::<T, N, AVX512, D, K>(lay, ws, row, m, m - 2);
+        horner::<T, N, WIDTH, D, K>(lay, ws, row, m, m - 2);
         let h = &ws.hs[row * d * N..(row + 1) * d * N];
         let (lo, hi) = ws.sig.split_at_mut(lay.off(m - 1) * N);
         let prev = &lo[lay.off(m - 2) * N..];
         let cur = &mut hi[..prev.len() * d];
-        outer::<T, N, AVX512>(cur, prev, &ws.a, &mut ws.tmp, h, OuterMode::Acc);
+        outer::<T, N, WIDTH, D>(cur, prev, &ws.a, &mut ws.tmp, h, OuterMode::Acc);
     }
     let h = &ws.hs[row * d * N..(row + 1) * d * N];
     for (s, &x) in ws.sig[..d * N].iter_mut().zip(h) {
@@ -374,7 +466,7 @@ fn step<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: 
 
 /// Adds `sum_t Q_t (x) h_t` over the first `rows` rows of the chunk to the top level.
 #[inline(always)]
-fn flush<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+fn flush<T: Scalar, const N: usize, const WIDTH: u8, const D: usize, const K: usize>(
     lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     rows: usize,
@@ -382,9 +474,14 @@ fn flush<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K:
     let d = lay.d();
     let k = lay.k();
     let top = &mut ws.sig[lay.off(k - 1) * N..];
-    if AVX512 {
+    if WIDTH == AVX512 {
         // SAFETY: as in `outer`; shapes are asserted inside.
-        unsafe { T::lane_flush_avx512(top, &ws.qs, &ws.hs, rows, d) };
+        unsafe { T::lane_flush_simd::<true, D>(top, &ws.qs, &ws.hs, rows, d) };
+        return;
+    }
+    if WIDTH == AVX2 {
+        // SAFETY: as in `outer`; shapes are asserted inside.
+        unsafe { T::lane_flush_simd::<false, D>(top, &ws.qs, &ws.hs, rows, d) };
         return;
     }
     let ml = top.len() / d;
@@ -402,7 +499,7 @@ fn flush<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K:
 }
 
 #[inline(always)]
-fn run_group_impl<T: Scalar, const N: usize, const AVX512: bool, const D: usize, const K: usize>(
+fn run_group_impl<T: Scalar, const N: usize, const WIDTH: u8, const D: usize, const K: usize>(
     lay: Dims<'_, D, K>,
     ws: &mut LaneWorkspace<T, N>,
     paths: &[&[T]; N],
@@ -420,19 +517,19 @@ fn run_group_impl<T: Scalar, const N: usize, const AVX512: bool, const D: usize,
                 *x = c - q;
             }
         }
-        step::<T, N, AVX512, D, K>(lay, ws, rows);
+        step::<T, N, WIDTH, D, K>(lay, ws, rows);
         rows += 1;
         if rows == LANE_CHUNK {
-            flush::<T, N, AVX512, D, K>(lay, ws, rows);
+            flush::<T, N, WIDTH, D, K>(lay, ws, rows);
             rows = 0;
         }
     }
-    flush::<T, N, AVX512, D, K>(lay, ws, rows);
+    flush::<T, N, WIDTH, D, K>(lay, ws, rows);
 }
 
 /// [`run_group_impl`] with the dimension and depth as constants for common small shapes.
 #[inline(always)]
-fn run_group_dims<T: Scalar, const N: usize, const AVX512: bool>(
+fn run_group_dims<T: Scalar, const N: usize, const WIDTH: u8>(
     lay: &Layout,
     ws: &mut LaneWorkspace<T, N>,
     paths: &[&[T]; N],
@@ -441,8 +538,8 @@ fn run_group_dims<T: Scalar, const N: usize, const AVX512: bool>(
     macro_rules! shapes {
         ($(($d:literal, $k:literal)),*) => {
             match (lay.d, lay.depth) {
-                $(($d, $k) => run_group_impl::<T, N, AVX512, $d, $k>(Dims { lay }, ws, paths, n),)*
-                _ => run_group_impl::<T, N, AVX512, 0, 0>(Dims { lay }, ws, paths, n),
+                $(($d, $k) => run_group_impl::<T, N, WIDTH, $d, $k>(Dims { lay }, ws, paths, n),)*
+                _ => run_group_impl::<T, N, WIDTH, 0, 0>(Dims { lay }, ws, paths, n),
             }
         };
     }
@@ -473,15 +570,16 @@ pub(crate) fn run_group<T: Scalar, const N: usize>(
             // SAFETY: the CPU supports every feature `run_group_avx512` is compiled for, and
             // `N` lanes of `T` fill exactly one 512-bit register as the intrinsics assume.
             unsafe { run_group_avx512(lay, ws, paths, n) };
-        } else if crate::kernel::simd::has_avx2() {
-            // SAFETY: the CPU supports every feature `run_group_avx2` is compiled for.
+        } else if crate::kernel::simd::has_avx2() && N * std::mem::size_of::<T>() == 64 {
+            // SAFETY: the CPU supports every feature `run_group_avx2` is compiled for, and
+            // `N` lanes of `T` fill exactly two 256-bit registers as the intrinsics assume.
             unsafe { run_group_avx2(lay, ws, paths, n) };
         } else {
-            run_group_dims::<T, N, false>(lay, ws, paths, n);
+            run_group_dims::<T, N, PORTABLE>(lay, ws, paths, n);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    run_group_dims::<T, N, false>(lay, ws, paths, n);
+    run_group_dims::<T, N, PORTABLE>(lay, ws, paths, n);
     for (l, o) in out.iter_mut().enumerate() {
         for (x, &p) in o.iter_mut().zip(&ws.perm) {
             *x = ws.sig[p * N + l];
@@ -501,13 +599,14 @@ unsafe fn run_group_avx512<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_dims::<T, N, true>(lay, ws, paths, n)
+    run_group_dims::<T, N, AVX512>(lay, ws, paths, n)
 }
 
-/// The lane kernel compiled with AVX2.
+/// The lane kernel compiled with AVX2, with the explicit AVX2 forms of its outer product and
+/// top-level update (two 256-bit registers a lane vector).
 ///
 /// # Safety
-/// The CPU must support avx2 and fma.
+/// The CPU must support avx2 and fma, and `N * size_of::<T>() == 64`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn run_group_avx2<T: Scalar, const N: usize>(
@@ -516,5 +615,5 @@ unsafe fn run_group_avx2<T: Scalar, const N: usize>(
     paths: &[&[T]; N],
     n: usize,
 ) {
-    run_group_dims::<T, N, false>(lay, ws, paths, n)
+    run_group_dims::<T, N, AVX2>(lay, ws, paths, n)
 }

@@ -18,7 +18,8 @@
 //! AVX-512 or AVX2 kernel (the same order of operations in both), or `matrixmultiply`'s GEMM
 //! without either. For batches of small
 //! signatures (at most 512 numbers, e.g. `d = 4`, depth 4) a lane kernel computes 8 (`f64`)
-//! or 16 (`f32`) paths at once, one per SIMD lane. SIMD code is chosen at run time
+//! or 16 (`f32`) paths at once, one per SIMD lane, again with AVX-512 and AVX2 forms of the
+//! same order of operations. SIMD code is chosen at run time
 //! (AVX-512, AVX2, or portable), so binaries stay portable; [`set_max_simd_level`] caps it.
 //! The only `unsafe` code is the `std::arch` intrinsics, the `#[target_feature]` entry
 //! points and the call into `matrixmultiply`, each with its safety argument.

@@ -55,13 +55,15 @@ pub trait Scalar:
         c: &mut [Self],
         c_strides: (usize, usize),
     );
-    /// Outer product of the lane kernel with AVX-512: `out[j][w] = (s[w] + a[w]) * f_j`
-    /// (`+=` when `acc`), where each element holds one 512-bit register of lanes.
+    /// Outer product of the lane kernel with AVX-512 (`AVX512`) or AVX2 and FMA (not
+    /// `AVX512`), the same bits either way: `out[j][w] = (s[w] + a[w]) * f_j`, combined with
+    /// the destination as `mode` says, where each element holds 64 bytes of lanes; `D` is the
+    /// number of vectors in `f` when non-zero.
     ///
     /// # Safety
-    /// The CPU must support avx512f (slice shapes are asserted).
+    /// The CPU must support avx512f, or avx2 and fma (slice shapes are asserted).
     #[doc(hidden)]
-    unsafe fn lane_outer_avx512(
+    unsafe fn lane_outer_simd<const AVX512: bool, const D: usize>(
         out: &mut [Self],
         s: &[Self],
         a: &[Self],
@@ -85,12 +87,20 @@ pub trait Scalar:
         d: usize,
         rows: usize,
     );
-    /// Top-level update of the lane kernel with AVX-512: `top[j][w] += sum_t q[t][w] h[t][j]`.
+    /// Top-level update of the lane kernel with AVX-512 (`AVX512`) or AVX2 and FMA (not
+    /// `AVX512`), the same bits either way: `top[j][w] += sum_t q[t][w] h[t][j]`; `D`, when
+    /// non-zero, is `d` as a constant.
     ///
     /// # Safety
-    /// The CPU must support avx512f (slice shapes are asserted).
+    /// The CPU must support avx512f, or avx2 and fma (slice shapes are asserted).
     #[doc(hidden)]
-    unsafe fn lane_flush_avx512(top: &mut [Self], q: &[Self], h: &[Self], rows: usize, d: usize);
+    unsafe fn lane_flush_simd<const AVX512: bool, const D: usize>(
+        top: &mut [Self],
+        q: &[Self],
+        h: &[Self],
+        rows: usize,
+        d: usize,
+    );
 }
 
 /// Index one past the last element a strided `rows x cols` matrix touches.
@@ -103,7 +113,7 @@ fn extent(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $gemm:ident, $rows:ident, $flush:ident, $top:ident, $top2:ident) => {
+    ($t:ty, $gemm:ident, $rows:ident, $rows2:ident, $flush:ident, $flush2:ident, $top:ident, $top2:ident) => {
         impl Scalar for $t {
             #[inline(always)]
             unsafe fn top_update_simd<const AVX512: bool>(
@@ -132,7 +142,7 @@ macro_rules! impl_scalar {
                 }
             }
             #[inline(always)]
-            unsafe fn lane_flush_avx512(
+            unsafe fn lane_flush_simd<const AVX512: bool, const D: usize>(
                 top: &mut [Self],
                 q: &[Self],
                 h: &[Self],
@@ -140,18 +150,23 @@ macro_rules! impl_scalar {
                 d: usize,
             ) {
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
+                // SAFETY: the caller guarantees the features of the kernel chosen; slice
+                // shapes are asserted inside.
                 unsafe {
-                    crate::lanes::$flush(top, q, h, rows, d)
+                    if AVX512 {
+                        crate::lanes::$flush::<D>(top, q, h, rows, d)
+                    } else {
+                        crate::lanes::$flush2::<D>(top, q, h, rows, d)
+                    }
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
                     let _ = (top, q, h, rows, d);
-                    unreachable!("AVX-512 only exists on x86_64")
+                    unreachable!("AVX-512 and AVX2 only exist on x86_64")
                 }
             }
             #[inline(always)]
-            unsafe fn lane_outer_avx512(
+            unsafe fn lane_outer_simd<const AVX512: bool, const D: usize>(
                 out: &mut [Self],
                 s: &[Self],
                 a: &[Self],
@@ -159,14 +174,19 @@ macro_rules! impl_scalar {
                 mode: crate::lanes::OuterMode<'_, Self>,
             ) {
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: the caller guarantees avx512f; slice shapes are asserted inside.
+                // SAFETY: the caller guarantees the features of the kernel chosen; slice
+                // shapes are asserted inside.
                 unsafe {
-                    crate::lanes::$rows(out, s, a, f, mode)
+                    if AVX512 {
+                        crate::lanes::$rows::<D>(out, s, a, f, mode)
+                    } else {
+                        crate::lanes::$rows2::<D>(out, s, a, f, mode)
+                    }
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
                     let _ = (out, s, a, f, mode);
-                    unreachable!("AVX-512 only exists on x86_64")
+                    unreachable!("AVX-512 and AVX2 only exist on x86_64")
                 }
             }
             const ZERO: Self = 0.0;
@@ -230,7 +250,9 @@ impl_scalar!(
     f32,
     sgemm,
     lane_outer_avx512_f32,
+    lane_outer_avx2_f32,
     lane_flush_avx512_f32,
+    lane_flush_avx2_f32,
     top_update_avx512_f32,
     top_update_avx2_f32
 );
@@ -238,7 +260,9 @@ impl_scalar!(
     f64,
     dgemm,
     lane_outer_avx512_f64,
+    lane_outer_avx2_f64,
     lane_flush_avx512_f64,
+    lane_flush_avx2_f64,
     top_update_avx512_f64,
     top_update_avx2_f64
 );

@@ -15,6 +15,9 @@ fn every_simd_level_gives_the_same_signatures() {
         (11, 4, 30),
         (17, 3, 20),
         (111, 2, 12),
+        // Lane-kernel shapes without a constant dimension of their own.
+        (7, 2, 30),
+        (2, 3, 25),
     ];
     for (i, &(d, k, n)) in shapes.iter().enumerate() {
         let b = 9;
