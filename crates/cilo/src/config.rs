@@ -322,6 +322,22 @@ fn default_recovery_horizon() -> usize {
     1
 }
 
+/// An option beyond the paper: M's labels refined through the simulator. Each label of an
+/// expert transition `(s_t, s_{t+1})` (and each recovery label) starts `iterations` projected
+/// Gauss-Newton steps that look, by setting the simulator to `s_t`, for an action in the box
+/// whose next state is `s_{t+1}`. With it the labels come from the simulator more than from M,
+/// which only gives the starting point: it measures how much of the distance to BC is M's label
+/// error, and is not the paper's method. It needs a simulator that can be set to a state, and
+/// reads no expert action.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefineConfig {
+    /// Gauss-Newton steps per label (each costs one simulator step per action dimension, plus
+    /// one or more to check it); 0 (the default) turns it off.
+    #[serde(default)]
+    pub iterations: usize,
+}
+
 /// A fully resolved configuration of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -366,6 +382,9 @@ pub struct Config {
     /// Recovery labels for pi from perturbed expert states (off by default).
     #[serde(default)]
     pub recovery: RecoveryConfig,
+    /// M's labels refined through the simulator (off by default).
+    #[serde(default)]
+    pub refine: RefineConfig,
 }
 
 impl Config {

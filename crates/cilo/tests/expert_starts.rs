@@ -1,8 +1,10 @@
 //! `random_pool.from_expert_states`: random bursts that start from the expert's own states;
 //! `expert_replay`: M's labels replayed from them; `recovery`: M's noisy labels walked off the
-//! expert's path.
+//! expert's path; `refine`: labels refined through the simulator.
 
-use cilo::algo::expert_starts::{explore_from_expert_states, recovery_pairs, replay_labels};
+use cilo::algo::expert_starts::{
+    explore_from_expert_states, recovery_pairs, refine_labels, replay_labels,
+};
 use cilo::algo::rng_for;
 use cilo::algo::trainer::dataset_transitions;
 use cilo::demo::{demo_expert, DEMO_ENV};
@@ -182,4 +184,57 @@ fn recovery_walks_follow_the_labels_and_head_for_the_expert_s_later_state() {
     .err()
     .unwrap();
     assert!(e.to_string().contains("recovery"), "{e}");
+}
+
+#[test]
+fn refined_labels_lead_where_the_expert_went_in_any_thread_count() {
+    let expert = demo_expert(0).unwrap();
+    let pairs = dataset_transitions(&expert, 0..600);
+    let a = pairs.act_dim;
+    // Labels off by up to 0.5 (in a box of +-3), as a poor M's would be.
+    let noisy: Vec<f32> = pairs
+        .actions
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| x + 0.5 * ((i * 7919 % 13) as f32 / 6.0 - 1.0))
+        .collect();
+    let scale = vec![1.0f32; pairs.obs_dim];
+    let refine = |iterations: usize, threads: usize| {
+        let mut labels = noisy.clone();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let steps = pool
+            .install(|| refine_labels(DEMO_ENV, &pairs, &mut labels, iterations, &scale))
+            .unwrap();
+        (labels, steps)
+    };
+    let error = |labels: &[f32]| {
+        labels
+            .iter()
+            .zip(&pairs.actions)
+            .map(|(x, y)| f64::from((x - y).abs()))
+            .sum::<f64>()
+            / labels.len() as f64
+    };
+    // Off: nothing changes and the simulator is not touched.
+    assert_eq!(refine(0, 1), (noisy.clone(), 0));
+    // On: the labels end near the expert's own actions (which they never read), each having
+    // cost one step to start, then per Gauss-Newton step one per action dimension and one to
+    // three to check it.
+    let (refined, steps) = refine(3, 1);
+    let (before, after) = (error(&noisy), error(&refined));
+    assert!(before > 0.2, "{before}");
+    assert!(after < 0.01 * before, "label error {before} -> {after}");
+    let n = pairs.len() as u64;
+    assert!(steps >= n * (2 + a as u64), "{steps}");
+    assert!(steps <= n * (1 + 3 * (a as u64 + 3)), "{steps}");
+    // Every pair starts from a reset simulator: two threads give the same bits.
+    assert_eq!(refine(3, 2), (refined, steps));
+    // Ant with contact forces in its observation is refused, naming the option.
+    let e = refine_labels("Ant-v5", &pairs, &mut noisy.clone(), 1, &scale)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("refine"), "{e}");
 }

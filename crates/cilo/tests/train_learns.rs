@@ -242,6 +242,32 @@ fn recovery_labels_train_pi_and_resume_exactly() {
     assert_ne!(with.pi_loss, without.pi_loss);
 }
 
+#[test]
+fn refined_labels_are_closer_to_the_expert_s_actions_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.refine.iterations = 2;
+    cfg.recovery.transitions = 40;
+    resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    // Iteration 0 with and without: M is the same; the labels pi learns are nearer the
+    // expert's actions, and the refinement's simulator steps count in env_steps.
+    let first_row = |name: &str, cfg: Config| first_row(&tmp.path().join(name), cfg);
+    let with = first_row("with", cfg.clone());
+    cfg.refine.iterations = 0;
+    let without = first_row("without", cfg);
+    assert_eq!(with.m_val_error, without.m_val_error);
+    assert!(
+        with.m_expert_error < 0.5 * without.m_expert_error,
+        "label error {} with, {} without",
+        with.m_expert_error,
+        without.m_expert_error
+    );
+    // At least a first step and one probe per label (one action dimension): the expert's
+    // labels and the 40 recovery labels.
+    let labels = data().0.len() as u64 + 40;
+    assert!(with.env_steps >= without.env_steps + 2 * labels);
+}
+
 /// The metrics of iteration 0 of `cfg` trained in `dir` on the demo's data.
 fn first_row(dir: &Path, cfg: Config) -> cilo::run::metrics_log::IterationMetrics {
     let (expert, random) = data();

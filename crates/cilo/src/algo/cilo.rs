@@ -11,7 +11,8 @@
 //!
 //! With `expert_replay` (an option beyond the paper), every method but `bc` also grows I_s with
 //! M's labels replayed from the expert's states; with `recovery`, pi of every method but `bc`
-//! also learns M's way back to the expert's path from states a few noisy steps off it.
+//! also learns M's way back to the expert's path from states a few noisy steps off it; with
+//! `refine`, M's labels are refined through the simulator before pi learns them.
 
 use std::time::Instant;
 
@@ -75,11 +76,21 @@ impl Trainer {
 
         // 2. Label the expert's transitions with M (BC reads the expert's own actions instead).
         let clock = Instant::now();
+        let mut refine_steps = 0;
         let labels = match self.nets.m.as_mut() {
             Some(m) => {
-                let labels = steps::label_expert(m, &self.expert, &self.norm)?;
+                let mut labels = steps::label_expert(m, &self.expert, &self.norm)?;
                 m.release_buffers();
-                // How far the labels are from the expert's actions: reported, never used.
+                // An option beyond the paper: the labels refined through the simulator.
+                refine_steps += super::expert_starts::refine_labels(
+                    &cfg.env,
+                    &self.expert,
+                    &mut labels,
+                    cfg.refine.iterations,
+                    &self.norm.std,
+                )?;
+                // How far the labels pi learns from are from the expert's actions: reported,
+                // never used.
                 row.m_expert_error = steps::mean_abs_diff(&labels, &self.expert.actions);
                 labels
             }
@@ -104,8 +115,15 @@ impl Trainer {
                     &mut rng_for(seed, it, RNG_RECOVERY),
                 )?;
                 recovery_steps = steps_taken;
-                let back = steps::label_expert(m, &pairs, &self.norm)?;
+                let mut back = steps::label_expert(m, &pairs, &self.norm)?;
                 m.release_buffers();
+                refine_steps += super::expert_starts::refine_labels(
+                    &cfg.env,
+                    &pairs,
+                    &mut back,
+                    cfg.refine.iterations,
+                    &self.norm.std,
+                )?;
                 let mut states = self.expert.states.clone();
                 states.extend_from_slice(&pairs.states);
                 let mut targets = labels.clone();
@@ -171,6 +189,7 @@ impl Trainer {
         (row.p_mean, row.p_std) = mean_std(&ps);
         row.env_steps = self.progress.env_steps
             + recovery_steps
+            + refine_steps
             + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
         self.nets.acting_policy().release_buffers();

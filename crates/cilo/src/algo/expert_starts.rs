@@ -252,3 +252,175 @@ pub fn recovery_pairs(
     }
     Ok((out, steps))
 }
+
+/// Labels per rayon task in [`refine_labels`] (each task builds its own simulator).
+const REFINE_CHUNK: usize = 256;
+
+/// Refines `labels` of `pairs` through the simulator (`refine`): for each pair `(s_t,
+/// s_{t+1})`, the label is the starting point of `iterations` projected Gauss-Newton steps on
+/// `|(step(s_t, a) - s_{t+1}) / scale|^2` over the action box, each with a forward-difference
+/// Jacobian (one simulator step per action dimension, the difference taken inwards at a bound)
+/// and accepted only if it lowers the residual (else halved, twice at most). So the label
+/// becomes an action that leads where the expert went, as far as the simulator can tell. It
+/// reads no expert action; it needs a simulator that can be set to a state. Returns the
+/// simulator steps taken. The same labels and `pairs` give the same result in any thread
+/// count: every pair starts from a reset simulator.
+pub fn refine_labels(
+    spec: &str,
+    pairs: &Transitions,
+    labels: &mut [f32],
+    iterations: usize,
+    scale: &[f32],
+) -> Result<u64, TrainError> {
+    use rayon::prelude::*;
+    let (d, a) = (pairs.obs_dim, pairs.act_dim);
+    if iterations == 0 || pairs.is_empty() {
+        return Ok(0);
+    }
+    if labels.len() != pairs.len() * a || scale.len() != d {
+        return Err(TrainError::Corrupt(format!(
+            "refine: {} labels and {} scales for {} pairs of {d}-dim states and {a}-dim actions",
+            labels.len(),
+            scale.len(),
+            pairs.len()
+        )));
+    }
+    let steps = labels
+        .par_chunks_mut(REFINE_CHUNK * a)
+        .enumerate()
+        .map(|(c, chunk)| -> Result<u64, TrainError> {
+            let mut sim = StateSetter::new(spec, d, "refine")?;
+            let mut steps = 0;
+            for (k, label) in chunk.chunks_exact_mut(a).enumerate() {
+                let i = c * REFINE_CHUNK + k;
+                let s = &pairs.states[i * d..(i + 1) * d];
+                let target = &pairs.next_states[i * d..(i + 1) * d];
+                steps += refine_one(&mut sim, s, target, label, iterations, scale)?;
+            }
+            Ok(steps)
+        })
+        .collect::<Result<Vec<u64>, TrainError>>()?;
+    Ok(steps.iter().sum())
+}
+
+/// [`refine_labels`] for one pair; returns the simulator steps taken.
+fn refine_one(
+    sim: &mut StateSetter,
+    s: &[f32],
+    target: &[f32],
+    label: &mut [f32],
+    iterations: usize,
+    scale: &[f32],
+) -> Result<u64, TrainError> {
+    let (low, high) = sim.bounds();
+    let a = label.len();
+    let mut steps = 0u64;
+    let mut residual = |sim: &mut StateSetter, action: &[f64]| -> Result<Vec<f64>, TrainError> {
+        steps += 1;
+        let (_, next) = sim.step_from(s, action)?;
+        Ok(next
+            .iter()
+            .zip(target)
+            .zip(scale)
+            .map(|((&x, &t), &sd)| (x - f64::from(t)) / f64::from(sd))
+            .collect())
+    };
+    let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let mut act: Vec<f64> = (0..a)
+        .map(|j| f64::from(label[j]).clamp(low[j], high[j]))
+        .collect();
+    let mut r0 = residual(sim, &act)?;
+    let mut c0 = cost(&r0);
+    for _ in 0..iterations {
+        // Forward differences, inwards at a bound.
+        let mut jac = vec![0.0; r0.len() * a];
+        for j in 0..a {
+            let h = 1e-3 * (high[j] - low[j]) / 2.0;
+            let h = if act[j] + h > high[j] { -h } else { h };
+            let mut probe = act.clone();
+            probe[j] += h;
+            let r = residual(sim, &probe)?;
+            for (row, (&x, &y)) in r.iter().zip(&r0).enumerate() {
+                jac[row * a + j] = (x - y) / h;
+            }
+        }
+        let Some(delta) = gauss_newton_step(&jac, &r0, a) else {
+            break;
+        };
+        let mut accepted = false;
+        let mut step = 1.0;
+        for _ in 0..3 {
+            let cand: Vec<f64> = (0..a)
+                .map(|j| (act[j] + step * delta[j]).clamp(low[j], high[j]))
+                .collect();
+            let r = residual(sim, &cand)?;
+            let c = cost(&r);
+            if c < c0 {
+                (act, r0, c0, accepted) = (cand, r, c, true);
+                break;
+            }
+            step /= 2.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    for (l, &x) in label.iter_mut().zip(&act) {
+        *l = x as f32;
+    }
+    Ok(steps)
+}
+
+/// The Gauss-Newton step `-(J^T J + lambda I)^{-1} J^T r` for a row-major `(rows, a)` Jacobian,
+/// with `lambda` a millionth of the mean diagonal (so a direction the state does not depend on
+/// moves nothing); `None` if the system is singular anyway.
+fn gauss_newton_step(jac: &[f64], r: &[f64], a: usize) -> Option<Vec<f64>> {
+    let rows = r.len();
+    let mut m = vec![0.0; a * a];
+    let mut g = vec![0.0; a];
+    for row in 0..rows {
+        let jr = &jac[row * a..(row + 1) * a];
+        for p in 0..a {
+            g[p] -= jr[p] * r[row];
+            for q in 0..a {
+                m[p * a + q] += jr[p] * jr[q];
+            }
+        }
+    }
+    let lambda = 1e-6 * (0..a).map(|p| m[p * a + p]).sum::<f64>() / a as f64 + 1e-12;
+    for p in 0..a {
+        m[p * a + p] += lambda;
+    }
+    // Cholesky, in place (lower triangle), then the two triangular solves.
+    for p in 0..a {
+        for q in 0..=p {
+            let mut v = m[p * a + q];
+            for k in 0..q {
+                v -= m[p * a + k] * m[q * a + k];
+            }
+            if p == q {
+                if v <= 0.0 || !v.is_finite() {
+                    return None;
+                }
+                m[p * a + p] = v.sqrt();
+            } else {
+                m[p * a + q] = v / m[q * a + q];
+            }
+        }
+    }
+    for p in 0..a {
+        let mut v = g[p];
+        for k in 0..p {
+            v -= m[p * a + k] * g[k];
+        }
+        g[p] = v / m[p * a + p];
+    }
+    for p in (0..a).rev() {
+        let mut v = g[p];
+        for k in p + 1..a {
+            v -= m[k * a + p] * g[k];
+        }
+        g[p] = v / m[p * a + p];
+    }
+    Some(g)
+}

@@ -15,8 +15,9 @@ pub struct IterationMetrics {
     pub m_train_loss: f64,
     /// M's mean absolute validation error.
     pub m_val_error: f64,
-    /// M's mean absolute error on the expert's own actions: how good its labels are. A
-    /// diagnostic only (CILO never trains on expert actions); NaN for BC, which has no M.
+    /// Mean absolute error of the labels pi learns (M's, refined through the simulator under
+    /// `refine`) against the expert's own actions: how good they are. A diagnostic only (CILO
+    /// never trains on expert actions); NaN for BC, which has no M.
     pub m_expert_error: f64,
     /// Mean over action dimensions of sigma (the exploration scale).
     pub sigma: f64,
