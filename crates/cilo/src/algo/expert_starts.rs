@@ -290,12 +290,13 @@ pub fn refine_labels(
         .enumerate()
         .map(|(c, chunk)| -> Result<u64, TrainError> {
             let mut sim = StateSetter::new(spec, d, "refine")?;
+            let (low, high) = sim.bounds();
             let mut steps = 0;
             for (k, label) in chunk.chunks_exact_mut(a).enumerate() {
                 let i = c * REFINE_CHUNK + k;
                 let s = &pairs.states[i * d..(i + 1) * d];
                 let target = &pairs.next_states[i * d..(i + 1) * d];
-                steps += refine_one(&mut sim, s, target, label, iterations, scale)?;
+                steps += refine_one(&mut sim, (&low, &high), s, target, label, iterations, scale)?;
             }
             Ok(steps)
         })
@@ -306,13 +307,13 @@ pub fn refine_labels(
 /// [`refine_labels`] for one pair; returns the simulator steps taken.
 fn refine_one(
     sim: &mut StateSetter,
+    (low, high): (&[f64], &[f64]),
     s: &[f32],
     target: &[f32],
     label: &mut [f32],
     iterations: usize,
     scale: &[f32],
 ) -> Result<u64, TrainError> {
-    let (low, high) = sim.bounds();
     let a = label.len();
     let mut steps = 0u64;
     let mut residual = |sim: &mut StateSetter, action: &[f64]| -> Result<Vec<f64>, TrainError> {
