@@ -62,8 +62,9 @@ def search(i, act):
         for _ in range(3):
             cand = np.clip(act + step * delta, lo, hi)
             r = residual(i, cand)
-            if r @ r < c0:
-                act, r0, c0, accepted = cand, r, r @ r, True
+            c = r @ r
+            if c < c0:
+                act, r0, c0, accepted = cand, r, c, True
                 break
             step /= 2
         if not accepted:
@@ -102,7 +103,7 @@ print("  label error (mean |label - expert action|): start %.4f, after the searc
 stuck = err > 1e-2
 if stuck.any():
     c_found = np.array([c for _, c in out])[stuck]
-    c_expert = np.array([residual(i, A[i]) @ residual(i, A[i]) for i in idx[stuck]])
+    c_expert = np.array([np.sum(residual(i, A[i]) ** 2) for i in idx[stuck]])
     print("  %d pairs left > 0.01 away: squared residual where the search stopped, median %.1e; "
           "at the expert's action %.1e (lower there in %.2f of them: a local minimum)"
           % (stuck.sum(), np.median(c_found), np.median(c_expert), (c_expert < c_found).mean()))
