@@ -18,6 +18,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("scripts", include_str!("../presets/scripts.toml")),
     ("states", include_str!("../presets/states.toml")),
     ("recovery", include_str!("../presets/recovery.toml")),
+    ("refine", include_str!("../presets/refine.toml")),
 ];
 
 /// Errors while resolving a configuration.
@@ -847,6 +848,29 @@ mod tests {
                 Config::resolve("recovery", &task, None, &[]).unwrap(),
                 expected,
                 "{task}"
+            );
+        }
+    }
+
+    #[test]
+    fn refine_preset_is_recovery_with_refined_labels_on_hopper_and_swimmer() {
+        assert_eq!(
+            preset_tasks("refine").unwrap(),
+            preset_tasks("recovery").unwrap()
+        );
+        for task in preset_tasks("recovery").unwrap() {
+            let mut overrides = vec!["selection_episodes=50".to_string()];
+            if task == "Hopper-v5" || task == "Swimmer-v5" {
+                overrides.push("refine.iterations=3".into());
+            }
+            let mut expected = Config::resolve("recovery", &task, None, &overrides).unwrap();
+            expected.preset = "refine".into();
+            let got = Config::resolve("refine", &task, None, &[]).unwrap();
+            assert_eq!(got, expected, "{task}");
+            assert_eq!(
+                got.refine.iterations > 0,
+                overrides.len() == 2,
+                "{task}: refine only where measured to help"
             );
         }
     }

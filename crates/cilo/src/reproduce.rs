@@ -230,11 +230,7 @@ fn plan_run(
     method: &str,
     seed: u64,
 ) -> Result<RunPlan, TrainError> {
-    let dir = out
-        .join("runs")
-        .join(task)
-        .join(method)
-        .join(format!("seed{seed}"));
+    let dir = run_dir(out, task, method, seed);
     let mut overrides = task_overrides(plan, task)?;
     overrides.push(format!("method=\"{method}\""));
     overrides.push(format!("seed={seed}"));
@@ -398,11 +394,15 @@ fn table_group(
 }
 
 /// Refuses to resume a run whose stored configuration differs from `asked` (e.g. another
-/// `--iterations`): its results would be reported under settings it never ran with.
+/// `--iterations`): its results would be reported under settings it never ran with. The
+/// preset's name is not a setting (training never reads it): a run trained under another preset,
+/// or under one with `--set`s, that resolved to the same settings is the same run, and is kept
+/// (`results.md` names its preset).
 fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
     let path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
-    let stored = Config::from_toml(&text, &path.display().to_string())?;
+    let mut stored = Config::from_toml(&text, &path.display().to_string())?;
+    stored.preset.clone_from(&asked.preset);
     if stored == *asked {
         return Ok(());
     }
@@ -422,28 +422,56 @@ fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
     })
 }
 
+/// Where `cilo reproduce` keeps a run: `OUT/runs/TASK/METHOD/seedN`.
+fn run_dir(out: &Path, task: &str, method: &str, seed: u64) -> PathBuf {
+    out.join("runs")
+        .join(task)
+        .join(method)
+        .join(format!("seed{seed}"))
+}
+
+/// The table's runs as `(row, seed, run directory)`, in the table's order.
+fn table_runs<'a>(
+    out: &'a Path,
+    plan: &'a Plan,
+    rows: &'a [ResultRow],
+) -> impl Iterator<Item = (&'a ResultRow, u64, PathBuf)> + 'a {
+    rows.iter().flat_map(move |row| {
+        (0..plan.seeds).map(move |seed| (row, seed, run_dir(out, &row.task, &row.method, seed)))
+    })
+}
+
 /// The machines that trained the table's runs, as `machine.json` describes them, each once
 /// (`unknown` for a run from before that file).
 fn machines(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
     let mut seen: Vec<String> = Vec::new();
-    for row in rows {
-        for seed in 0..plan.seeds {
-            let path = out
-                .join("runs")
-                .join(&row.task)
-                .join(&row.method)
-                .join(format!("seed{seed}"))
-                .join(files::MACHINE);
-            let machine = std::fs::read_to_string(&path)
-                .ok()
-                .and_then(|text| serde_json::from_str::<Machine>(&text).ok())
-                .map_or_else(|| "unknown".to_string(), |m| m.describe());
-            if !seen.contains(&machine) {
-                seen.push(machine);
-            }
+    for (_, _, dir) in table_runs(out, plan, rows) {
+        let machine = std::fs::read_to_string(dir.join(files::MACHINE))
+            .ok()
+            .and_then(|text| serde_json::from_str::<Machine>(&text).ok())
+            .map_or_else(|| "unknown".to_string(), |m| m.describe());
+        if !seen.contains(&machine) {
+            seen.push(machine);
         }
     }
     seen
+}
+
+/// The table's runs whose `config.toml` names a preset other than the plan's (the same settings
+/// reached another way, see [`check_same_config`]), as `TASK METHOD seed N (preset)`.
+fn other_presets(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
+    let mut found = Vec::new();
+    for (row, seed, dir) in table_runs(out, plan, rows) {
+        let path = dir.join(files::CONFIG);
+        let preset = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|text| Config::from_toml(&text, &path.display().to_string()).ok())
+            .map(|c| c.preset);
+        if let Some(p) = preset.filter(|p| *p != plan.preset) {
+            found.push(format!("{} {} seed {seed} (`{p}`)", row.task, row.method));
+        }
+    }
+    found
 }
 
 fn write_results(
@@ -476,6 +504,13 @@ fn write_results(
         "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
         plan.preset
     );
+    let others = other_presets(out, plan, rows);
+    if !others.is_empty() {
+        md.push_str(&format!(
+            "Trained under another preset with these same settings (each run's `config.toml` names its own): {}.\n\n",
+            others.join(", ")
+        ));
+    }
     md.push_str(&format!(
         "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
         machines(out, plan, rows).join("; ")

@@ -74,6 +74,46 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
     );
 }
 
+#[test]
+fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let out = tmp.path().join("out");
+    // `states` with the three settings `recovery` adds is `recovery` (`config::tests`).
+    let mut states = plan(expert.clone(), 1);
+    states.preset = "states".into();
+    states
+        .overrides
+        .push("random_pool.from_expert_states=0".into());
+    let mut recovery = states.clone();
+    recovery.preset = "recovery".into();
+    states.overrides.extend(
+        [
+            "recovery.transitions=10000",
+            "recovery.horizon=1",
+            "recovery.noise=0.1",
+        ]
+        .map(String::from),
+    );
+    reproduce(&states, &out, |_| {}, |_, _| {}).unwrap();
+    let run = out.join("runs").join(DEMO_ENV).join("bc/seed0");
+    let config = std::fs::read(run.join("config.toml")).unwrap();
+    let mut trained = 0;
+    reproduce(&recovery, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!(trained, 0, "the finished run is kept, not trained again");
+    assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("Preset `recovery`")
+            && md.contains(&format!("{DEMO_ENV} bc seed 0 (`states`)")),
+        "{md}"
+    );
+    // Other settings are still refused.
+    recovery.overrides.push("recovery.noise=0.2".into());
+    let e = reproduce(&recovery, &out, |_| {}, |_, _| {}).expect_err("other settings");
+    assert!(e.to_string().contains("recovery.noise = 0.2"), "{e}");
+}
+
 /// The TensorBoard event files under `dir`, at any depth, with their contents, by path.
 fn event_files(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
     let mut found = Vec::new();

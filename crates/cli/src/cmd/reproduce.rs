@@ -24,7 +24,7 @@ pub struct Args {
     /// Iterations per run (default: the preset's, 1000).
     #[arg(long)]
     iterations: Option<usize>,
-    /// Preset: `paper`, `scripts`, `states` or `recovery` (see `cilo train --help`).
+    /// Preset: `paper`, `scripts`, `states`, `recovery` or `refine` (see `cilo train --help`).
     #[arg(long, default_value = "paper")]
     preset: String,
     /// Directory with one expert file per task, named `TASK_*.npz` (e.g. `Hopper-v5_trpo.npz`).
