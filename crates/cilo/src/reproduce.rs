@@ -47,6 +47,9 @@ pub struct Plan {
     /// applied after `iterations` (so `HalfCheetah-v5:iterations=30` gives that task its own
     /// budget). A `TASK` that is not one of `tasks` is refused.
     pub overrides: Vec<String>,
+    /// Table the finished runs only: train none, collect no pool, and list in `results.md` the
+    /// runs not trained or not finished (a row then holds fewer seeds).
+    pub table_only: bool,
 }
 
 /// A mean P curve: (task, method, points).
@@ -114,6 +117,8 @@ struct Group<'a> {
 /// Every run's configuration is resolved, and checked against what its directory holds, before
 /// any is trained. With one job the groups (task and method) are trained and tabled one after
 /// the other, so each row's peak memory is its own; with more, all runs are trained first.
+/// With `plan.table_only` nothing is trained: the finished runs are tabled and the others
+/// listed, and a plan with no finished run is an error.
 pub fn reproduce(
     plan: &Plan,
     out: &Path,
@@ -128,10 +133,11 @@ pub fn reproduce(
     let say = |line: &str| (progress.lock().unwrap_or_else(|e| e.into_inner()))(line);
     let on_iteration = Mutex::new(on_iteration);
     let mut groups = Vec::new();
+    let mut unfinished = Vec::new();
     for (task, expert) in plan.tasks.iter().zip(&plan.experts) {
         let base = Config::resolve(&plan.preset, task, None, &task_overrides(plan, task)?)?;
         let pool = out.join("pools").join(format!("{task}.npz"));
-        if !pool.exists() {
+        if !pool.exists() && !plan.table_only {
             say(&format!(
                 "{task}: collecting the random pool ({} steps)",
                 base.random_pool.steps
@@ -140,9 +146,18 @@ pub fn reproduce(
                 .write(&pool, Layout::Experts)?;
         }
         for method in &plan.methods {
-            let runs = (0..plan.seeds)
+            let mut runs = (0..plan.seeds)
                 .map(|seed| plan_run(plan, out, task, method, seed))
                 .collect::<Result<Vec<_>, _>>()?;
+            if plan.table_only {
+                let (done, not): (Vec<RunPlan>, Vec<RunPlan>) =
+                    runs.into_iter().partition(is_finished);
+                unfinished.extend(not.into_iter().map(|r| r.label));
+                runs = done;
+                if runs.is_empty() {
+                    continue;
+                }
+            }
             groups.push(Group {
                 task,
                 method,
@@ -151,6 +166,15 @@ pub fn reproduce(
                 runs,
             });
         }
+    }
+    if groups.is_empty() {
+        return Err(TrainError::file(
+            out,
+            format!(
+                "no finished run to table (--table-only); not finished: {}",
+                unfinished.join(", ")
+            ),
+        ));
     }
     let mut rows = Vec::new();
     let mut curves: Curves = Vec::new();
@@ -168,7 +192,11 @@ pub fn reproduce(
             .iter()
             .flat_map(|g| g.runs.iter().map(move |r| (g, r)))
             .collect();
-        let fresh = train_runs(&runs, jobs, plan.threads, &on_iteration)?;
+        let fresh = if plan.table_only {
+            vec![false; runs.len()]
+        } else {
+            train_runs(&runs, jobs, plan.threads, &on_iteration)?
+        };
         let peak = if fresh.iter().all(|&f| f) {
             peak_rss_mb()
         } else {
@@ -178,7 +206,7 @@ pub fn reproduce(
             let (row, curve) = table_group(plan, group, peak, &say)?;
             rows.push(row);
             curves.push(curve);
-            write_results(out, plan, &rows, &curves)?;
+            write_results(out, plan, &rows, &curves, &unfinished)?;
         }
     }
     Ok(rows)
@@ -219,6 +247,14 @@ pub fn task_overrides(plan: &Plan, task: &str) -> Result<Vec<String>, ConfigErro
     }
     every.extend(own);
     Ok(every)
+}
+
+/// Whether a planned run's directory holds all its iterations (its configuration was checked
+/// against the plan's when it was planned).
+fn is_finished(run: &RunPlan) -> bool {
+    run.dir.join(files::CONFIG).exists()
+        && MetricsLog::resume(&run.dir.join(files::METRICS), usize::MAX)
+            .is_ok_and(|log| log.rows().len() >= run.cfg.iterations)
 }
 
 /// Resolves one run's configuration and, when its directory already holds a run, checks that it
@@ -479,6 +515,7 @@ fn write_results(
     plan: &Plan,
     rows: &[ResultRow],
     curves: &Curves,
+    unfinished: &[String],
 ) -> Result<(), TrainError> {
     let mb = |v: f64| {
         if v.is_finite() {
@@ -504,6 +541,12 @@ fn write_results(
         "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
         plan.preset
     );
+    if !unfinished.is_empty() {
+        md.push_str(&format!(
+            "Tabled with `--table-only`; not trained or not finished, so not in the table: {}.\n\n",
+            unfinished.join(", ")
+        ));
+    }
     let others = other_presets(out, plan, rows);
     if !others.is_empty() {
         md.push_str(&format!(

@@ -26,6 +26,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
         ]
         .map(String::from)
         .to_vec(),
+        table_only: false,
     }
 }
 
@@ -112,6 +113,57 @@ fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
     recovery.overrides.push("recovery.noise=0.2".into());
     let e = reproduce(&recovery, &out, |_| {}, |_, _| {}).expect_err("other settings");
     assert!(e.to_string().contains("recovery.noise = 0.2"), "{e}");
+}
+
+#[test]
+fn table_only_tables_the_finished_runs_and_names_the_others() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let out = tmp.path().join("out");
+    // Seeds 0 and 1 trained; seed 1's log then cut to its first iteration, as a run killed
+    // before its second would hold.
+    let mut p = plan(expert, 2);
+    p.seeds = 2;
+    reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
+    let run = |seed: u64| {
+        out.join("runs")
+            .join(DEMO_ENV)
+            .join(format!("bc/seed{seed}"))
+    };
+    let log = std::fs::read_to_string(run(1).join("metrics.csv")).unwrap();
+    let lines: Vec<&str> = log.lines().collect();
+    assert_eq!(lines.len(), 3, "a header and two iterations");
+    std::fs::write(
+        run(1).join("metrics.csv"),
+        format!("{}\n{}\n", lines[0], lines[1]),
+    )
+    .unwrap();
+    let before = std::fs::read(run(1).join("metrics.csv")).unwrap();
+
+    p.seeds = 3;
+    p.table_only = true;
+    let mut trained = 0;
+    let rows = reproduce(&p, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!(trained, 0);
+    assert_eq!((rows.len(), rows[0].seeds), (1, 1));
+    assert_eq!(std::fs::read(run(1).join("metrics.csv")).unwrap(), before);
+    assert!(!run(2).exists());
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains(&format!(
+            "not in the table: {DEMO_ENV} bc seed 1, {DEMO_ENV} bc seed 2"
+        )),
+        "{md}"
+    );
+    // Nothing finished at all: an error naming the runs, and no table.
+    p.methods = vec!["cilo".into()];
+    let e =
+        reproduce(&p, &tmp.path().join("empty"), |_| {}, |_, _| {}).expect_err("nothing to table");
+    assert!(
+        e.to_string().contains("no finished run") && e.to_string().contains("cilo seed 0"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("empty/results.md").exists());
 }
 
 /// The TensorBoard event files under `dir`, at any depth, with their contents, by path.

@@ -44,6 +44,10 @@ pub struct Args {
     /// would alone; only the wall time changes.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Train nothing: table the finished runs and list the others (rows then hold the seeds
+    /// that are done). For a look at a long reproduction while it runs, or in parts.
+    #[arg(long)]
+    table_only: bool,
     /// Output directory (re-running skips finished runs and resumes interrupted ones).
     #[arg(long)]
     out: PathBuf,
@@ -82,6 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         threads,
         jobs: args.jobs,
         overrides: args.set,
+        table_only: args.table_only,
     };
     let rows = reproduce(
         &plan,
