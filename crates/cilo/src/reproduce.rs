@@ -253,8 +253,8 @@ pub fn task_overrides(plan: &Plan, task: &str) -> Result<Vec<String>, ConfigErro
 /// against the plan's when it was planned).
 fn is_finished(run: &RunPlan) -> bool {
     run.dir.join(files::CONFIG).exists()
-        && MetricsLog::resume(&run.dir.join(files::METRICS), usize::MAX)
-            .is_ok_and(|log| log.rows().len() >= run.cfg.iterations)
+        && MetricsLog::read(&run.dir.join(files::METRICS))
+            .is_ok_and(|rows| rows.len() >= run.cfg.iterations)
 }
 
 /// Resolves one run's configuration and, when its directory already holds a run, checks that it
@@ -374,13 +374,13 @@ fn table_group(
     let mut wall = Vec::new();
     let mut per_seed_curves = Vec::new();
     for run in &group.runs {
-        let log = MetricsLog::resume(&run.dir.join(files::METRICS), usize::MAX)
+        let rows = MetricsLog::read(&run.dir.join(files::METRICS))
             .map_err(|e| TrainError::file(&run.dir, e))?;
-        let first = log.rows().iter().find(|r| r.p_mean >= 0.9);
+        let first = rows.iter().find(|r| r.p_mean >= 0.9);
         reach.push(first.map(|r| (r.iteration as f64, r.env_steps as f64)));
-        let secs = log.rows().iter().map(|r| r.secs_total).sum::<f64>();
+        let secs = rows.iter().map(|r| r.secs_total).sum::<f64>();
         wall.push(secs);
-        per_seed_curves.push(log.rows().iter().map(|r| r.p_mean).collect::<Vec<_>>());
+        per_seed_curves.push(rows.iter().map(|r| r.p_mean).collect::<Vec<_>>());
         let e = evaluate(&run.dir, "best", plan.eval_episodes, plan.threads)?;
         say(&format!(
             "{}: best checkpoint P {:.3} AER {:.1} ({secs:.0} s of training)",
@@ -558,7 +558,7 @@ fn write_results(
         "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
         machines(out, plan, rows).join("; ")
     ));
-    if plan.jobs > 1 {
+    if plan.jobs > 1 && !plan.table_only {
         md.push_str(&format!(
             "Runs were trained {} at a time, so the peak memory is the process's over all of them.\n\n",
             plan.jobs

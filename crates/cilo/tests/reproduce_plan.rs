@@ -142,6 +142,7 @@ fn table_only_tables_the_finished_runs_and_names_the_others() {
 
     p.seeds = 3;
     p.table_only = true;
+    p.jobs = 2;
     let mut trained = 0;
     let rows = reproduce(&p, &out, |_| {}, |_, _| trained += 1).unwrap();
     assert_eq!(trained, 0);
@@ -155,6 +156,7 @@ fn table_only_tables_the_finished_runs_and_names_the_others() {
         )),
         "{md}"
     );
+    assert!(!md.contains("at a time"), "nothing was trained here: {md}");
     // Nothing finished at all: an error naming the runs, and no table.
     p.methods = vec!["cilo".into()];
     let e =

@@ -156,10 +156,9 @@ impl MetricsLog {
         })
     }
 
-    /// Opens an existing log for a resumed run, keeping only the rows of iterations below
-    /// `iterations_done` (rows written after the last checkpoint are dropped, since the resumed run
-    /// computes those iterations again). The file is rewritten atomically.
-    pub fn resume(path: &Path, iterations_done: usize) -> io::Result<MetricsLog> {
+    /// Reads the rows of an existing log without touching the file (a run may be appending to
+    /// it), skipping a row cut short by a kill.
+    pub fn read(path: &Path) -> io::Result<Vec<IterationMetrics>> {
         let reader = BufReader::new(File::open(path)?);
         let mut rows = Vec::new();
         for (i, line) in reader.lines().enumerate() {
@@ -173,12 +172,19 @@ impl MetricsLog {
                 }
                 continue;
             }
-            // A row cut short by a kill is dropped like a row past the checkpoint.
-            match IterationMetrics::from_row(&line) {
-                Some(row) if row.iteration < iterations_done => rows.push(row),
-                _ => {}
-            }
+            rows.extend(IterationMetrics::from_row(&line));
         }
+        Ok(rows)
+    }
+
+    /// Opens an existing log for a resumed run, keeping only the rows of iterations below
+    /// `iterations_done` (rows written after the last checkpoint are dropped, since the resumed run
+    /// computes those iterations again). The file is rewritten atomically, so only the run's
+    /// own trainer may call it; [`MetricsLog::read`] is for everyone else.
+    pub fn resume(path: &Path, iterations_done: usize) -> io::Result<MetricsLog> {
+        let mut rows = Self::read(path)?;
+        // A row cut short by a kill is dropped (by `read`) like a row past the checkpoint.
+        rows.retain(|row| row.iteration < iterations_done);
         let mut text = COLUMNS.join(",");
         text.push('\n');
         for row in &rows {
@@ -216,6 +222,23 @@ impl MetricsLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn read_leaves_a_log_that_is_being_appended_to_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let mut log = MetricsLog::create(&path).unwrap();
+        let row = |iteration| IterationMetrics {
+            iteration,
+            ..IterationMetrics::default()
+        };
+        log.push(row(0)).unwrap();
+        assert_eq!(MetricsLog::read(&path).unwrap().len(), 1);
+        // The trainer's next row still reaches the file that readers see.
+        log.push(row(1)).unwrap();
+        let rows = MetricsLog::read(&path).unwrap();
+        assert_eq!(rows.iter().map(|r| r.iteration).collect::<Vec<_>>(), [0, 1]);
+    }
 
     #[test]
     fn resume_drops_rows_past_the_checkpoint_and_torn_rows() {
