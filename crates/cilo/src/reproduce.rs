@@ -178,6 +178,7 @@ pub fn reproduce(
     }
     let mut rows = Vec::new();
     let mut curves: Curves = Vec::new();
+    let mut tabled: Vec<&RunPlan> = Vec::new();
     let jobs = plan.jobs.max(1);
     // One job: each group is trained and tabled before the next, so its peak memory is its own.
     // Several: all runs are trained together, and share one peak.
@@ -206,7 +207,8 @@ pub fn reproduce(
             let (row, curve) = table_group(plan, group, peak, &say)?;
             rows.push(row);
             curves.push(curve);
-            write_results(out, plan, &rows, &curves, &unfinished)?;
+            tabled.extend(&group.runs);
+            write_results(out, plan, &rows, &curves, &tabled, &unfinished)?;
         }
     }
     Ok(rows)
@@ -466,22 +468,11 @@ fn run_dir(out: &Path, task: &str, method: &str, seed: u64) -> PathBuf {
         .join(format!("seed{seed}"))
 }
 
-/// The table's runs as `(row, seed, run directory)`, in the table's order.
-fn table_runs<'a>(
-    out: &'a Path,
-    plan: &'a Plan,
-    rows: &'a [ResultRow],
-) -> impl Iterator<Item = (&'a ResultRow, u64, PathBuf)> + 'a {
-    rows.iter().flat_map(move |row| {
-        (0..plan.seeds).map(move |seed| (row, seed, run_dir(out, &row.task, &row.method, seed)))
-    })
-}
-
 /// The machines that trained the table's runs, as `machine.json` describes them, each once
 /// (`unknown` for a run from before that file).
-fn machines(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
+fn machines(tabled: &[&RunPlan]) -> Vec<String> {
     let mut seen: Vec<String> = Vec::new();
-    for (_, _, dir) in table_runs(out, plan, rows) {
+    for RunPlan { dir, .. } in tabled {
         let machine = std::fs::read_to_string(dir.join(files::MACHINE))
             .ok()
             .and_then(|text| serde_json::from_str::<Machine>(&text).ok())
@@ -495,16 +486,16 @@ fn machines(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
 
 /// The table's runs whose `config.toml` names a preset other than the plan's (the same settings
 /// reached another way, see [`check_same_config`]), as `TASK METHOD seed N (preset)`.
-fn other_presets(out: &Path, plan: &Plan, rows: &[ResultRow]) -> Vec<String> {
+fn other_presets(plan: &Plan, tabled: &[&RunPlan]) -> Vec<String> {
     let mut found = Vec::new();
-    for (row, seed, dir) in table_runs(out, plan, rows) {
+    for RunPlan { label, dir, .. } in tabled {
         let path = dir.join(files::CONFIG);
         let preset = std::fs::read_to_string(&path)
             .ok()
             .and_then(|text| Config::from_toml(&text, &path.display().to_string()).ok())
             .map(|c| c.preset);
         if let Some(p) = preset.filter(|p| *p != plan.preset) {
-            found.push(format!("{} {} seed {seed} (`{p}`)", row.task, row.method));
+            found.push(format!("{label} (`{p}`)"));
         }
     }
     found
@@ -515,6 +506,7 @@ fn write_results(
     plan: &Plan,
     rows: &[ResultRow],
     curves: &Curves,
+    tabled: &[&RunPlan],
     unfinished: &[String],
 ) -> Result<(), TrainError> {
     let mb = |v: f64| {
@@ -547,7 +539,7 @@ fn write_results(
             unfinished.join(", ")
         ));
     }
-    let others = other_presets(out, plan, rows);
+    let others = other_presets(plan, tabled);
     if !others.is_empty() {
         md.push_str(&format!(
             "Trained under another preset with these same settings (each run's `config.toml` names its own): {}.\n\n",
@@ -556,7 +548,7 @@ fn write_results(
     }
     md.push_str(&format!(
         "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
-        machines(out, plan, rows).join("; ")
+        machines(tabled).join("; ")
     ));
     if plan.jobs > 1 && !plan.table_only {
         md.push_str(&format!(

@@ -157,6 +157,8 @@ fn table_only_tables_the_finished_runs_and_names_the_others() {
         "{md}"
     );
     assert!(!md.contains("at a time"), "nothing was trained here: {md}");
+    // The machines named are the tabled runs' (seed 2 has no directory, so no machine).
+    assert!(!md.contains("unknown"), "{md}");
     // Nothing finished at all: an error naming the runs, and no table.
     p.methods = vec!["cilo".into()];
     let e =
