@@ -100,6 +100,9 @@ struct RunPlan {
     label: String,
     dir: PathBuf,
     cfg: Config,
+    /// The preset its directory's `config.toml` names, where that is not the plan's (the same
+    /// settings reached another way, see [`check_same_config`]).
+    other_preset: Option<String>,
 }
 
 /// The seeds of one task and method, which make one row of the table.
@@ -273,13 +276,16 @@ fn plan_run(
     overrides.push(format!("method=\"{method}\""));
     overrides.push(format!("seed={seed}"));
     let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
-    if dir.join(files::CONFIG).exists() {
-        check_same_config(&dir, &cfg)?;
-    }
+    let other_preset = if dir.join(files::CONFIG).exists() {
+        Some(check_same_config(&dir, &cfg)?).filter(|p| *p != cfg.preset)
+    } else {
+        None
+    };
     Ok(RunPlan {
         label: format!("{task} {method} seed {seed}"),
         dir,
         cfg,
+        other_preset,
     })
 }
 
@@ -435,14 +441,14 @@ fn table_group(
 /// `--iterations`): its results would be reported under settings it never ran with. The
 /// preset's name is not a setting (training never reads it): a run trained under another preset,
 /// or under one with `--set`s, that resolved to the same settings is the same run, and is kept
-/// (`results.md` names its preset).
-fn check_same_config(dir: &Path, asked: &Config) -> Result<(), TrainError> {
+/// (`results.md` names its preset). Returns the preset the stored configuration names.
+fn check_same_config(dir: &Path, asked: &Config) -> Result<String, TrainError> {
     let path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
     let mut stored = Config::from_toml(&text, &path.display().to_string())?;
-    stored.preset.clone_from(&asked.preset);
+    let preset = std::mem::replace(&mut stored.preset, asked.preset.clone());
     if stored == *asked {
-        return Ok(());
+        return Ok(preset);
     }
     let (a, b) = (stored.settings(), asked.settings());
     let only = |x: &[String], y: &[String]| -> String {
@@ -484,21 +490,12 @@ fn machines(tabled: &[&RunPlan]) -> Vec<String> {
     seen
 }
 
-/// The table's runs whose `config.toml` names a preset other than the plan's (the same settings
-/// reached another way, see [`check_same_config`]), as `TASK METHOD seed N (preset)`.
-fn other_presets(plan: &Plan, tabled: &[&RunPlan]) -> Vec<String> {
-    let mut found = Vec::new();
-    for RunPlan { label, dir, .. } in tabled {
-        let path = dir.join(files::CONFIG);
-        let preset = std::fs::read_to_string(&path)
-            .ok()
-            .and_then(|text| Config::from_toml(&text, &path.display().to_string()).ok())
-            .map(|c| c.preset);
-        if let Some(p) = preset.filter(|p| *p != plan.preset) {
-            found.push(format!("{label} (`{p}`)"));
-        }
-    }
-    found
+/// The tabled runs trained under another preset's name, as `TASK METHOD seed N (preset)`.
+fn other_presets(tabled: &[&RunPlan]) -> Vec<String> {
+    tabled
+        .iter()
+        .filter_map(|r| Some(format!("{} (`{}`)", r.label, r.other_preset.as_ref()?)))
+        .collect()
 }
 
 fn write_results(
@@ -539,7 +536,7 @@ fn write_results(
             unfinished.join(", ")
         ));
     }
-    let others = other_presets(plan, tabled);
+    let others = other_presets(tabled);
     if !others.is_empty() {
         md.push_str(&format!(
             "Trained under another preset with these same settings (each run's `config.toml` names its own): {}.\n\n",
