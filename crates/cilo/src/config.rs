@@ -211,6 +211,12 @@ pub struct PolicyConfig {
     /// paper): no average, pi acts.
     #[serde(default)]
     pub average: f64,
+    /// An option beyond the paper: pi's learning rate at the last iteration. From `lr` at
+    /// iteration 0 it falls geometrically, `lr * (lr_final / lr)^(it / (iterations - 1))`, so
+    /// late passes, where pi's loss is small, take smaller Adam steps. 0 (the default, the
+    /// paper): `lr` throughout.
+    #[serde(default)]
+    pub lr_final: f64,
 }
 
 /// Settings of the discriminator.
@@ -583,6 +589,12 @@ impl Config {
         if self.recovery.horizon == 0 {
             return fail("recovery.horizon must be at least 1".into());
         }
+        if !(self.pi.lr_final.is_finite() && self.pi.lr_final >= 0.0) {
+            return fail(format!(
+                "pi.lr_final must be 0 (off) or a positive number, got {}",
+                self.pi.lr_final
+            ));
+        }
         if !(self.pi.grad_clamp >= 0.0 && self.pi.loss_scale > 0.0) {
             return fail("pi.grad_clamp must be >= 0 and pi.loss_scale > 0".into());
         }
@@ -853,15 +865,20 @@ mod tests {
     }
 
     #[test]
-    fn refine_preset_is_recovery_with_refined_labels_on_hopper_and_swimmer() {
+    fn refine_preset_is_recovery_plus_the_options_measured_to_help() {
         assert_eq!(
             preset_tasks("refine").unwrap(),
             preset_tasks("recovery").unwrap()
         );
         for task in preset_tasks("recovery").unwrap() {
             let mut overrides = vec!["selection_episodes=50".to_string()];
-            if task == "Hopper-v5" || task == "Swimmer-v5" {
+            let refined = task == "Hopper-v5" || task == "Swimmer-v5";
+            if refined {
                 overrides.push("refine.iterations=3".into());
+            }
+            let falling_rate = task == "InvertedPendulum-v5";
+            if falling_rate {
+                overrides.push("pi.lr_final=1e-4".into());
             }
             let mut expected = Config::resolve("recovery", &task, None, &overrides).unwrap();
             expected.preset = "refine".into();
@@ -869,9 +886,10 @@ mod tests {
             assert_eq!(got, expected, "{task}");
             assert_eq!(
                 got.refine.iterations > 0,
-                overrides.len() == 2,
+                refined,
                 "{task}: refine only where measured to help"
             );
+            assert_eq!(got.pi.lr_final > 0.0, falling_rate, "{task}");
         }
     }
 
@@ -965,6 +983,11 @@ mod tests {
         assert!(e.to_string().contains("lrr"), "{e}");
         let e = Config::resolve("paper", "Hopper-v5", None, &["m.lr=-1".into()]).unwrap_err();
         assert!(e.to_string().contains("m.lr"), "{e}");
+        let e =
+            Config::resolve("paper", "Hopper-v5", None, &["pi.lr_final=-1e-4".into()]).unwrap_err();
+        assert!(e.to_string().contains("pi.lr_final"), "{e}");
+        let c = Config::resolve("paper", "Hopper-v5", None, &["pi.lr_final=1e-4".into()]).unwrap();
+        assert_eq!(c.pi.lr_final, 1e-4);
         let e = Config::resolve("paper", "Hopper-v5", None, &["nokey".into()]).unwrap_err();
         assert!(e.to_string().contains("KEY=VALUE"), "{e}");
     }

@@ -141,6 +141,8 @@ impl Trainer {
         let greedy_from = ((1.0 - cfg.pi.greedy_fraction) * cfg.iterations as f64).ceil() as usize;
         let explores = matches!(method, Method::Cilo | Method::CiloNoD) && it < greedy_from;
         let mut rng = rng_for(seed, it, RNG_PI);
+        let pi_lr = steps::policy_lr(&cfg.pi, it, cfg.iterations);
+        self.nets.pi.optimizer_mut().set_lr(pi_lr);
         row.pi_loss = steps::train_policy(
             &mut self.nets.pi,
             pi_states,

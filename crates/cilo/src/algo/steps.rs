@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 
 use super::rollout::Episode;
 use super::transitions::{pair_inputs, Normaliser, Transitions};
-use crate::config::{AdmissionRule, Config, PolicyTargets};
+use crate::config::{AdmissionRule, Config, PolicyConfig, PolicyTargets};
 use crate::nn::{BatchSource, Model, NnError};
 
 /// Rows per inference call when M sweeps a data set (bounds its buffers).
@@ -149,6 +149,17 @@ pub fn train_policy(
         a,
     };
     pi.train_epoch_from(&source, cfg.pi.batch, rng)
+}
+
+/// pi's Adam learning rate at iteration `it` of `iterations`: `lr` throughout, or with
+/// `lr_final > 0` a geometric fall from `lr` at iteration 0 to `lr_final` at the last one (held
+/// there past it, when a run is extended without a new `--iterations`).
+pub fn policy_lr(pi: &PolicyConfig, it: usize, iterations: usize) -> f64 {
+    if pi.lr_final <= 0.0 || iterations < 2 {
+        return pi.lr;
+    }
+    let progress = (it as f64 / (iterations - 1) as f64).min(1.0);
+    pi.lr * (pi.lr_final / pi.lr).powf(progress)
 }
 
 /// pi's training rows: the expert's states repeated (row `r` is state `r mod n`) with one
@@ -369,6 +380,31 @@ mod tests {
             t.push(&[i as f64], &[i as f64], &[i as f64 + 0.5]);
         }
         t
+    }
+
+    #[test]
+    fn policy_lr_falls_geometrically_from_lr_to_lr_final() {
+        let mut cfg = Config::resolve("paper", "InvertedPendulum-v5", None, &[]).unwrap();
+        assert_eq!(policy_lr(&cfg.pi, 7, 20), cfg.pi.lr, "off by default");
+        cfg.pi.lr = 1e-3;
+        cfg.pi.lr_final = 1e-4;
+        let at = |it| policy_lr(&cfg.pi, it, 21);
+        assert_eq!(at(0), 1e-3);
+        assert!((at(10) - 1e-3 * 0.1f64.sqrt()).abs() < 1e-15, "{}", at(10));
+        assert!((at(20) - 1e-4).abs() < 1e-15, "{}", at(20));
+        assert!(
+            (at(30) - 1e-4).abs() < 1e-15,
+            "held after the last iteration"
+        );
+        assert!(
+            (1..=20).all(|it| at(it) < at(it - 1)),
+            "falls every iteration"
+        );
+        assert_eq!(
+            policy_lr(&cfg.pi, 0, 1),
+            1e-3,
+            "a one-iteration run keeps lr"
+        );
     }
 
     #[test]
