@@ -620,6 +620,8 @@ fn write_results(
                 .map(|c| Curve {
                     label: &c.1,
                     points: &c.2,
+                    // A method keeps its colour in every panel, whichever methods a task has.
+                    color: plan.methods.iter().position(|m| *m == c.1).unwrap_or(0),
                 })
                 .collect(),
         })

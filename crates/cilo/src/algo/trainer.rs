@@ -373,6 +373,7 @@ impl Trainer {
                     curves: vec![Curve {
                         label: &label,
                         points: &p,
+                        color: 0,
                     }],
                 },
                 Panel {
@@ -381,6 +382,7 @@ impl Trainer {
                     curves: vec![Curve {
                         label: &label,
                         points: &aer,
+                        color: 0,
                     }],
                 },
             ],

@@ -25,6 +25,9 @@ pub struct Curve<'a> {
     pub label: &'a str,
     /// The points, in order of x.
     pub points: &'a [(f64, f64)],
+    /// Which colour of the palette draws it: a figure gives one series (a method) the same
+    /// index in every panel, so a colour means the same thing throughout.
+    pub color: usize,
 }
 
 /// One panel of a figure.
@@ -89,8 +92,8 @@ fn draw_panel<DB: DrawingBackend>(
         .x_label_formatter(&|x| format!("{x:.0}"))
         .label_style(("sans-serif", 13))
         .draw()?;
-    for (i, curve) in panel.curves.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
+    for curve in &panel.curves {
+        let color = Palette99::pick(curve.color).to_rgba();
         chart
             .draw_series(LineSeries::new(
                 curve.points.iter().copied(),
@@ -132,6 +135,7 @@ mod tests {
                     curves: vec![Curve {
                         label: "cilo",
                         points: &p,
+                        color: 0,
                     }],
                 },
                 Panel {
@@ -140,6 +144,7 @@ mod tests {
                     curves: vec![Curve {
                         label: "cilo",
                         points: &aer,
+                        color: 0,
                     }],
                 },
             ],
@@ -148,5 +153,43 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_curve_is_drawn_in_its_own_colour_whatever_its_place() {
+        // One curve, the palette's second colour: a panel where BC is the only method must draw
+        // it in BC's colour, not in the first one.
+        register_font();
+        let points: Vec<(f64, f64)> = (0..10).map(|i| (i as f64, i as f64)).collect();
+        let (w, h) = (300u32, 200u32);
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.fill(&WHITE).unwrap();
+            let panel = Panel {
+                title: "",
+                y_label: "P",
+                curves: vec![Curve {
+                    label: "bc",
+                    points: &points,
+                    color: 1,
+                }],
+            };
+            draw_panel(&root, &panel).unwrap();
+            root.present().unwrap();
+        }
+        let count = |c: RGBAColor| {
+            let (r, g, b) = (c.0, c.1, c.2);
+            buf.chunks_exact(3).filter(|p| *p == [r, g, b]).count()
+        };
+        assert!(
+            count(Palette99::pick(1).to_rgba()) > 50,
+            "the curve's own colour"
+        );
+        assert_eq!(
+            count(Palette99::pick(0).to_rgba()),
+            0,
+            "not the first colour"
+        );
     }
 }
