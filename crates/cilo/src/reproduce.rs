@@ -89,10 +89,14 @@ pub struct ResultRow {
     pub env_steps_to_p09: Option<f64>,
     /// Mean wall seconds per run (sum of its iterations).
     pub wall_secs: f64,
-    /// Peak resident memory of the process while it trained these runs, MB (with several jobs:
-    /// while it trained all runs of the plan); NaN when some seed was trained (in part) by an
-    /// earlier invocation, whose peak is not known here.
+    /// The largest peak resident memory its seeds' `metrics.csv` record, MB: the process's that
+    /// trained them (see [`crate::run::memory`]); NaN when none of their iterations recorded it.
     pub peak_mb: f64,
+    /// The most runs a process trained at once while these seeds recorded their peaks (more
+    /// than 1: `peak_mb` is theirs together).
+    pub peak_runs_in_process: usize,
+    /// Iterations of these seeds that recorded their memory, of all their iterations.
+    pub peak_iterations: (usize, usize),
 }
 
 /// One run of the plan.
@@ -119,7 +123,8 @@ struct Group<'a> {
 ///
 /// Every run's configuration is resolved, and checked against what its directory holds, before
 /// any is trained. With one job the groups (task and method) are trained and tabled one after
-/// the other, so each row's peak memory is its own; with more, all runs are trained first.
+/// the other; with more, all runs are trained first. Each run records its memory in its
+/// `metrics.csv`, with how many runs shared the process.
 /// With `plan.table_only` nothing is trained: the finished runs are tabled and the others
 /// listed, and a plan with no finished run is an error.
 pub fn reproduce(
@@ -183,31 +188,23 @@ pub fn reproduce(
     let mut curves: Curves = Vec::new();
     let mut tabled: Vec<&RunPlan> = Vec::new();
     let jobs = plan.jobs.max(1);
-    // One job: each group is trained and tabled before the next, so its peak memory is its own.
-    // Several: all runs are trained together, and share one peak.
+    // One job: each group is trained and tabled before the next. Several: all runs are trained
+    // together.
     let batches: Vec<&[Group]> = if jobs == 1 {
         groups.chunks(1).collect()
     } else {
         vec![&groups[..]]
     };
     for batch in batches {
-        reset_peak_rss();
         let runs: Vec<(&Group, &RunPlan)> = batch
             .iter()
             .flat_map(|g| g.runs.iter().map(move |r| (g, r)))
             .collect();
-        let fresh = if plan.table_only {
-            vec![false; runs.len()]
-        } else {
-            train_runs(&runs, jobs, plan.threads, &on_iteration)?
-        };
-        let peak = if fresh.iter().all(|&f| f) {
-            peak_rss_mb()
-        } else {
-            f64::NAN
-        };
+        if !plan.table_only {
+            train_runs(&runs, jobs, plan.threads, &on_iteration)?;
+        }
         for group in batch {
-            let (row, curve) = table_group(plan, group, peak, &say)?;
+            let (row, curve) = table_group(plan, group, &say)?;
             rows.push(row);
             curves.push(curve);
             tabled.extend(&group.runs);
@@ -289,8 +286,7 @@ fn plan_run(
     })
 }
 
-/// Trains `runs`, `jobs` at a time; returns, per run, whether it was trained here from its first
-/// iteration. With more than one job each run gets its own pool of `threads` worker threads, so
+/// Trains `runs`, `jobs` at a time. With more than one job each run gets its own pool of `threads` worker threads, so
 /// it computes exactly what it would alone. After a failure no further run is started; the
 /// first failure (in plan order) is returned once the running ones have finished.
 fn train_runs<F>(
@@ -298,13 +294,13 @@ fn train_runs<F>(
     jobs: usize,
     threads: usize,
     on_iteration: &Mutex<F>,
-) -> Result<Vec<bool>, TrainError>
+) -> Result<(), TrainError>
 where
     F: FnMut(&str, &IterationMetrics) + Send,
 {
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
-    let outcomes: Vec<Mutex<Option<Result<bool, TrainError>>>> =
+    let outcomes: Vec<Mutex<Option<Result<(), TrainError>>>> =
         runs.iter().map(|_| Mutex::new(None)).collect();
     let work = || loop {
         let i = next.fetch_add(1, Ordering::SeqCst);
@@ -335,25 +331,22 @@ where
             }
         });
     }
-    let mut fresh = Vec::with_capacity(runs.len());
+    // A run not started because an earlier one failed holds None; that failure is returned.
     for outcome in outcomes {
-        match outcome.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            Some(Ok(f)) => fresh.push(f),
-            Some(Err(e)) => return Err(e),
-            // Not started because an earlier run failed; that failure is returned above.
-            None => fresh.push(false),
+        if let Some(Err(e)) = outcome.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(e);
         }
     }
-    Ok(fresh)
+    Ok(())
 }
 
-/// Trains (or resumes, or skips when finished) one run; whether it trained from its start here.
+/// Trains (or resumes, or skips when finished) one run.
 fn train_one<F>(
     group: &Group,
     run: &RunPlan,
     threads: usize,
     on_iteration: &Mutex<F>,
-) -> Result<bool, TrainError>
+) -> Result<(), TrainError>
 where
     F: FnMut(&str, &IterationMetrics) + Send,
 {
@@ -365,25 +358,24 @@ where
         let pool = Dataset::read(&group.pool)?;
         Trainer::create(run.cfg.clone(), &run.dir, &expert, &pool, threads)?
     };
-    let before = trainer.progress.iteration;
-    trainer.run(|row| (on_iteration.lock().unwrap_or_else(|e| e.into_inner()))(&run.label, row))?;
-    Ok(trainer.progress.iteration > before && before == 0)
+    trainer.run(|row| (on_iteration.lock().unwrap_or_else(|e| e.into_inner()))(&run.label, row))
 }
 
 /// Evaluates each seed's best checkpoint and makes the group's row and mean curve.
 fn table_group(
     plan: &Plan,
     group: &Group,
-    peak_mb: f64,
     say: &impl Fn(&str),
 ) -> Result<(ResultRow, MeanCurve), TrainError> {
     let mut evals = Vec::new();
     let mut reach = Vec::new();
     let mut wall = Vec::new();
     let mut per_seed_curves = Vec::new();
+    let mut memory = Memory::default();
     for run in &group.runs {
         let rows = MetricsLog::read(&run.dir.join(files::METRICS))
             .map_err(|e| TrainError::file(&run.dir, e))?;
+        memory.add(&rows);
         let first = rows.iter().find(|r| r.p_mean >= 0.9);
         reach.push(first.map(|r| (r.iteration as f64, r.env_steps as f64)));
         let secs = rows.iter().map(|r| r.secs_total).sum::<f64>();
@@ -421,7 +413,9 @@ fn table_group(
         env_steps_to_p09: all_reached
             .then(|| reached.iter().map(|r| r.1).sum::<f64>() / reached.len() as f64),
         wall_secs: wall.iter().sum::<f64>() / wall.len().max(1) as f64,
-        peak_mb,
+        peak_mb: memory.peak_mb,
+        peak_runs_in_process: memory.runs_in_process,
+        peak_iterations: (memory.measured, memory.iterations),
     };
     let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
     let mean_curve = (0..len)
@@ -506,16 +500,9 @@ fn write_results(
     tabled: &[&RunPlan],
     unfinished: &[String],
 ) -> Result<(), TrainError> {
-    let mb = |v: f64| {
-        if v.is_finite() {
-            format!("{v:.0} MB")
-        } else {
-            "- (trained earlier)".to_string()
-        }
-    };
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -547,18 +534,15 @@ fn write_results(
         "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
         machines(tabled).join("; ")
     ));
-    if plan.jobs > 1 && !plan.table_only {
-        md.push_str(&format!(
-            "Runs were trained {} at a time, so the peak memory is the process's over all of them.\n\n",
-            plan.jobs
-        ));
-    }
+    md.push_str(
+        "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together.\n\n",
+    );
     md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{:.0}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -575,7 +559,13 @@ fn write_results(
             r.env_steps_to_p09
                 .map_or(String::new(), |x| format!("{x:.0}")),
             r.wall_secs,
-            r.peak_mb
+            if r.peak_mb.is_finite() {
+                format!("{:.0}", r.peak_mb)
+            } else {
+                String::new()
+            },
+            r.peak_runs_in_process,
+            r.peak_iterations.0
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -593,7 +583,7 @@ fn write_results(
             opt(r.iterations_to_p09),
             opt(r.env_steps_to_p09),
             r.wall_secs,
-            mb(r.peak_mb)
+            memory_cell(r)
         ));
     }
     let w = |name: &str, text: &str| {
@@ -629,20 +619,125 @@ fn write_results(
     draw_png(&out.join("curves.png"), &panels).map_err(TrainError::Plot)
 }
 
-/// Resets the kernel's peak-RSS counter of this process (Linux; ignored elsewhere).
-fn reset_peak_rss() {
-    let _ = std::fs::write("/proc/self/clear_refs", "5");
+/// What the rows of some runs' `metrics.csv` say of their memory.
+#[derive(Debug)]
+struct Memory {
+    /// The largest peak recorded (NaN: none).
+    peak_mb: f64,
+    /// The most runs that shared a process while a peak was recorded.
+    runs_in_process: usize,
+    /// Rows that recorded a peak.
+    measured: usize,
+    /// All rows.
+    iterations: usize,
 }
 
-/// The peak resident memory of this process since the last reset, in MB (0 when unknown).
-pub fn peak_rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
+impl Default for Memory {
+    fn default() -> Memory {
+        Memory {
+            peak_mb: f64::NAN,
+            runs_in_process: 0,
+            measured: 0,
+            iterations: 0,
+        }
+    }
+}
+
+impl Memory {
+    fn add(&mut self, rows: &[IterationMetrics]) {
+        self.iterations += rows.len();
+        for r in rows.iter().filter(|r| r.peak_mb.is_finite()) {
+            self.measured += 1;
+            self.peak_mb = self.peak_mb.max(r.peak_mb);
+            self.runs_in_process = self.runs_in_process.max(r.runs_in_process);
+        }
+    }
+}
+
+/// A row's peak memory as `results.md` shows it: what it is, and what it is not (shared with
+/// other runs of its process, or recorded on only some of its iterations).
+fn memory_cell(r: &ResultRow) -> String {
+    let (measured, all) = r.peak_iterations;
+    if measured == 0 {
+        return "- (not recorded: trained before cilo recorded it)".to_string();
+    }
+    let mut notes = Vec::new();
+    if r.peak_runs_in_process > 1 {
+        notes.push(format!("{} runs in one process", r.peak_runs_in_process));
+    }
+    if measured < all {
+        notes.push(format!("recorded on {measured} of {all} iterations"));
+    }
+    if notes.is_empty() {
+        format!("{:.0} MB", r.peak_mb)
+    } else {
+        format!("{:.0} MB ({})", r.peak_mb, notes.join("; "))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(peak_mb: f64, runs: usize, measured: usize, all: usize) -> ResultRow {
+        ResultRow {
+            task: "Hopper-v5".into(),
+            method: "cilo".into(),
+            seeds: 3,
+            p_mean: 1.0,
+            p_std: 0.0,
+            p_last: 1.0,
+            aer_mean: 1.0,
+            aer_std: 0.0,
+            expert_return: 1.0,
+            random_return: 0.0,
+            iterations: 10,
+            iterations_to_p09: None,
+            env_steps_to_p09: None,
+            wall_secs: 1.0,
+            peak_mb,
+            peak_runs_in_process: runs,
+            peak_iterations: (measured, all),
+        }
+    }
+
+    #[test]
+    fn a_peak_says_when_it_was_shared_or_recorded_on_part_of_the_runs() {
+        assert_eq!(memory_cell(&row(216.4, 1, 30, 30)), "216 MB");
+        assert_eq!(
+            memory_cell(&row(424.0, 2, 30, 30)),
+            "424 MB (2 runs in one process)"
+        );
+        assert_eq!(
+            memory_cell(&row(221.0, 1, 10, 30)),
+            "221 MB (recorded on 10 of 30 iterations)"
+        );
+        assert_eq!(
+            memory_cell(&row(f64::NAN, 0, 0, 30)),
+            "- (not recorded: trained before cilo recorded it)"
+        );
+    }
+
+    #[test]
+    fn the_peak_of_some_runs_is_the_largest_their_rows_record() {
+        let rows = |peaks: &[f64], runs: usize| -> Vec<IterationMetrics> {
+            peaks
+                .iter()
+                .enumerate()
+                .map(|(iteration, &peak_mb)| IterationMetrics {
+                    iteration,
+                    peak_mb,
+                    runs_in_process: if peak_mb.is_nan() { 0 } else { runs },
+                    ..Default::default()
+                })
+                .collect()
+        };
+        let mut m = Memory::default();
+        m.add(&rows(&[f64::NAN, 100.0, 150.0], 1));
+        m.add(&rows(&[120.0, 130.0], 2));
+        assert_eq!(
+            (m.peak_mb, m.runs_in_process, m.measured, m.iterations),
+            (150.0, 2, 4, 5)
+        );
+    }
 }

@@ -264,8 +264,30 @@ fn runs_trained_two_at_a_time_are_the_runs_trained_one_by_one() {
             "{name_a} differs between one and two jobs"
         );
     }
+    // Every iteration recorded the memory of the process that trained it, and how many runs
+    // it trained then (at least this one; how many more depends on timing, and on the other
+    // tests of this binary).
+    for dir in [&one, &two] {
+        for method in ["bc", "cilo"] {
+            for seed in 0..2 {
+                let log = dir
+                    .join("runs")
+                    .join(DEMO_ENV)
+                    .join(format!("{method}/seed{seed}"));
+                let rows =
+                    cilo::run::metrics_log::MetricsLog::read(&log.join("metrics.csv")).unwrap();
+                assert_eq!(rows.len(), 2);
+                for r in &rows {
+                    assert!(r.peak_mb > 0.0 && r.runs_in_process >= 1, "{log:?}: {r:?}");
+                }
+            }
+        }
+    }
+    assert!(rows_two
+        .iter()
+        .all(|r| r.peak_mb > 0.0 && r.peak_iterations == (4, 4)));
     let md = std::fs::read_to_string(two.join("results.md")).unwrap();
-    assert!(md.contains("trained 2 at a time"), "{md}");
+    assert!(md.contains(" MB") && !md.contains("not recorded"), "{md}");
     // No lock is left behind.
     assert!(!one
         .join("runs")

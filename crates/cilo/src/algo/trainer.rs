@@ -15,6 +15,7 @@ use crate::data::{Dataset, Layout};
 use crate::nn::{AdamConfig, Loss, Model, NetConfig, StateStorage, TrainConfig};
 use crate::run::lock::RunLock;
 use crate::run::machine::Machine;
+use crate::run::memory::{self, InProcess};
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 use crate::run::tensorboard::EventWriter;
@@ -63,6 +64,8 @@ pub struct Trainer {
     events: EventWriter,
     /// Held while the trainer exists: no other trainer writes this run.
     _lock: RunLock,
+    /// Counts this run among those its process trains (what `peak_mb` is shared by).
+    _in_process: InProcess,
 }
 
 /// Files of a run directory.
@@ -250,6 +253,7 @@ impl Trainer {
             log,
             events,
             _lock: lock,
+            _in_process: InProcess::enter(),
         })
     }
 
@@ -272,8 +276,11 @@ impl Trainer {
             .min(self.cfg.iterations);
         while self.progress.iteration < stop {
             let start = Instant::now();
+            let sharing = memory::runs_in_process();
             let mut row = self.iterate()?;
             row.secs_total = start.elapsed().as_secs_f64();
+            row.peak_mb = memory::peak_rss_mb().unwrap_or(f64::NAN);
+            row.runs_in_process = sharing.max(memory::runs_in_process());
             // The row goes to the log before the checkpoint: a run killed in between resumes
             // from the previous checkpoint, dropping this row and computing it again.
             self.record(&row)?;

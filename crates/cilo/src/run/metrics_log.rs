@@ -52,6 +52,13 @@ pub struct IterationMetrics {
     pub secs_d: f64,
     /// Seconds of the whole iteration.
     pub secs_total: f64,
+    /// The process's peak resident memory at the end of this iteration, MB, since the first of
+    /// the runs it was training then started (see [`crate::run::memory`]); NaN where not
+    /// recorded (no `/proc`, or a row logged before cilo recorded it).
+    pub peak_mb: f64,
+    /// Runs the process was training during this iteration, this one included (more than 1:
+    /// `peak_mb` is theirs together); 0 where not recorded.
+    pub runs_in_process: usize,
 }
 
 const COLUMNS: &[&str] = &[
@@ -75,12 +82,18 @@ const COLUMNS: &[&str] = &[
     "secs_rollout",
     "secs_d",
     "secs_total",
+    "peak_mb",
+    "runs_in_process",
 ];
+
+/// The columns of logs written before the memory columns: read, and given the new header
+/// when a resumed run rewrites them.
+const COLUMNS_BEFORE_MEMORY: usize = 20;
 
 impl IterationMetrics {
     fn to_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{}",
             self.iteration,
             self.m_train_loss,
             self.m_val_error,
@@ -100,15 +113,19 @@ impl IterationMetrics {
             self.secs_pi,
             self.secs_rollout,
             self.secs_d,
-            self.secs_total
+            self.secs_total,
+            self.peak_mb,
+            self.runs_in_process
         )
     }
 
     fn from_row(line: &str) -> Option<IterationMetrics> {
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != COLUMNS.len() {
-            return None;
-        }
+        let memory = match f.len() {
+            n if n == COLUMNS.len() => true,
+            COLUMNS_BEFORE_MEMORY => false,
+            _ => return None,
+        };
         let x = |i: usize| f[i].parse::<f64>().ok();
         let n = |i: usize| f[i].parse::<usize>().ok();
         Some(IterationMetrics {
@@ -132,6 +149,8 @@ impl IterationMetrics {
             secs_rollout: x(17)?,
             secs_d: x(18)?,
             secs_total: x(19)?,
+            peak_mb: if memory { x(20)? } else { f64::NAN },
+            runs_in_process: if memory { n(21)? } else { 0 },
         })
     }
 }
@@ -164,7 +183,8 @@ impl MetricsLog {
         for (i, line) in reader.lines().enumerate() {
             let line = line?;
             if i == 0 {
-                if line != COLUMNS.join(",") {
+                let old = COLUMNS[..COLUMNS_BEFORE_MEMORY].join(",");
+                if line != COLUMNS.join(",") && line != old {
                     return Err(io::Error::new(
                         io::ErrorKind::InvalidData,
                         format!("{}: unexpected header '{line}'", path.display()),
@@ -264,5 +284,55 @@ mod tests {
         let again = MetricsLog::resume(&path, 10).unwrap();
         assert_eq!(again.rows(), log.rows());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_from_before_the_memory_columns_is_read_and_resumed_into_the_new_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let row = IterationMetrics {
+            iteration: 0,
+            p_mean: 0.5,
+            secs_total: 2.0,
+            ..Default::default()
+        }
+        .to_row();
+        let old_row: Vec<&str> = row.split(',').take(COLUMNS_BEFORE_MEMORY).collect();
+        let old = format!(
+            "{}\n{}\n",
+            COLUMNS[..COLUMNS_BEFORE_MEMORY].join(","),
+            old_row.join(",")
+        );
+        std::fs::write(&path, old).unwrap();
+        let rows = MetricsLog::read(&path).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!((rows[0].p_mean, rows[0].secs_total), (0.5, 2.0));
+        assert!(rows[0].peak_mb.is_nan());
+        assert_eq!(rows[0].runs_in_process, 0);
+        let mut log = MetricsLog::resume(&path, 1).unwrap();
+        log.push(IterationMetrics {
+            iteration: 1,
+            peak_mb: 123.4,
+            runs_in_process: 2,
+            ..Default::default()
+        })
+        .unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.lines().next().unwrap(), COLUMNS.join(","));
+        let rows = MetricsLog::read(&path).unwrap();
+        assert!(rows[0].peak_mb.is_nan());
+        assert_eq!((rows[1].peak_mb, rows[1].runs_in_process), (123.4, 2));
+    }
+
+    #[test]
+    fn a_log_with_another_header_is_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        std::fs::write(&path, "iteration,p\n0,1\n").unwrap();
+        let e = MetricsLog::read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("metrics.csv") && e.contains("unexpected header"),
+            "{e}"
+        );
     }
 }

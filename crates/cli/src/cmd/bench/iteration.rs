@@ -57,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = trainer.run(|row| rows.push(row.clone()));
     let _ = std::fs::remove_dir_all(&tmp);
     result?;
-    let peak_mb = cilo::reproduce::peak_rss_mb();
+    let peak_mb = cilo::run::memory::peak_rss_mb().unwrap_or(f64::NAN);
     for r in &rows {
         let rollout_steps = r.env_steps - steps_before;
         steps_before = r.env_steps;
