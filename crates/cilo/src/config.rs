@@ -343,6 +343,12 @@ pub struct RefineConfig {
     /// one or more to check it); 0 (the default) turns it off.
     #[serde(default)]
     pub iterations: usize,
+    /// Weight w of an effort term: each search minimises `|r|^2 + w |a|^2` (the residual in
+    /// state standard deviations), so that of the actions leading about as close to the expert's
+    /// next state it keeps the smallest, and a direction the next state hardly depends on is not
+    /// left at M's guess. 0 (the default): the residual alone.
+    #[serde(default)]
+    pub effort: f64,
 }
 
 /// A fully resolved configuration of one run.
@@ -588,6 +594,12 @@ impl Config {
         }
         if self.recovery.horizon == 0 {
             return fail("recovery.horizon must be at least 1".into());
+        }
+        if !(self.refine.effort.is_finite() && self.refine.effort >= 0.0) {
+            return fail(format!(
+                "refine.effort must be 0 (off) or a positive number, got {}",
+                self.refine.effort
+            ));
         }
         if !(self.pi.lr_final.is_finite() && self.pi.lr_final >= 0.0) {
             return fail(format!(
@@ -988,6 +1000,13 @@ mod tests {
         assert!(e.to_string().contains("pi.lr_final"), "{e}");
         let c = Config::resolve("paper", "Hopper-v5", None, &["pi.lr_final=1e-4".into()]).unwrap();
         assert_eq!(c.pi.lr_final, 1e-4);
+        for bad in ["refine.effort=-0.1", "refine.effort=nan"] {
+            let e = Config::resolve("paper", "Hopper-v5", None, &[bad.into()]).unwrap_err();
+            assert!(e.to_string().contains("refine.effort"), "{bad}: {e}");
+        }
+        let c =
+            Config::resolve("paper", "Hopper-v5", None, &["refine.effort=1e-3".into()]).unwrap();
+        assert_eq!(c.refine.effort, 1e-3);
         let e = Config::resolve("paper", "Hopper-v5", None, &["nokey".into()]).unwrap_err();
         assert!(e.to_string().contains("KEY=VALUE"), "{e}");
     }

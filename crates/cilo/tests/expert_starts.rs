@@ -206,7 +206,7 @@ fn refined_labels_lead_where_the_expert_went_in_any_thread_count() {
             .build()
             .unwrap();
         let steps = pool
-            .install(|| refine_labels(DEMO_ENV, &pairs, &mut labels, iterations, &scale))
+            .install(|| refine_labels(DEMO_ENV, &pairs, &mut labels, iterations, 0.0, &scale))
             .unwrap();
         (labels, steps)
     };
@@ -233,8 +233,60 @@ fn refined_labels_lead_where_the_expert_went_in_any_thread_count() {
     // Every pair starts from a reset simulator: two threads give the same bits.
     assert_eq!(refine(3, 2), (refined, steps));
     // Ant with contact forces in its observation is refused, naming the option.
-    let e = refine_labels("Ant-v5", &pairs, &mut noisy.clone(), 1, &scale)
+    let e = refine_labels("Ant-v5", &pairs, &mut noisy.clone(), 1, 0.0, &scale)
         .err()
         .unwrap();
     assert!(e.to_string().contains("refine"), "{e}");
+}
+
+#[test]
+fn an_effort_term_keeps_the_smaller_of_the_actions_that_lead_as_close() {
+    let expert = demo_expert(0).unwrap();
+    let pairs = dataset_transitions(&expert, 0..400);
+    let noisy: Vec<f32> = pairs
+        .actions
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| x + 0.5 * ((i * 7919 % 13) as f32 / 6.0 - 1.0))
+        .collect();
+    let scale = vec![1.0f32; pairs.obs_dim];
+    let refine = |effort: f64| {
+        let mut labels = noisy.clone();
+        refine_labels(DEMO_ENV, &pairs, &mut labels, 3, effort, &scale).unwrap();
+        labels
+    };
+    let norm = |l: &[f32]| l.iter().map(|&x| f64::from(x * x)).sum::<f64>();
+    let error = |l: &[f32]| {
+        l.iter()
+            .zip(&pairs.actions)
+            .map(|(x, y)| f64::from((x - y).abs()))
+            .sum::<f64>()
+            / l.len() as f64
+    };
+    let (plain, small, large) = (refine(0.0), refine(1e-3), refine(1.0));
+    // The weight trades closeness for size, in order.
+    assert!(
+        norm(&small) < norm(&plain),
+        "{} {}",
+        norm(&small),
+        norm(&plain)
+    );
+    assert!(
+        norm(&large) < norm(&small),
+        "{} {}",
+        norm(&large),
+        norm(&small)
+    );
+    assert!(error(&plain) <= error(&small) && error(&small) < error(&large));
+    // A small weight still brings the labels most of the way back.
+    assert!(
+        error(&small) < 0.2 * error(&noisy),
+        "{} -> {}",
+        error(&noisy),
+        error(&small)
+    );
+    // 0 is the search without the term, bit for bit.
+    let mut again = noisy.clone();
+    refine_labels(DEMO_ENV, &pairs, &mut again, 3, 0.0, &scale).unwrap();
+    assert_eq!(again, plain);
 }

@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use crate::{make, BoxSpace, Env, EnvError};
+use crate::{make, BoxSpace, Env, EnvError, RewardTerms};
 
 /// The batched result of [`VecEnv::step`]; arrays are row-major over the copies.
 #[derive(Debug, Clone, Default)]
@@ -19,6 +19,9 @@ pub struct VecStep {
     /// `(N, d)`: the last observation of the episode that ended at this step, in the rows where
     /// `terminated || truncated`; other rows are left as they were.
     pub final_obs: Vec<f64>,
+    /// `N` sets of reward terms (Gymnasium's `info` keys, see [`RewardTerms`]); empty for a copy
+    /// that stood still.
+    pub terms: Vec<RewardTerms>,
 }
 
 /// How many contiguous runs of copies each thread gets per step (rayon balances them).
@@ -74,6 +77,7 @@ impl VecEnv {
                 terminated: vec![false; n],
                 truncated: vec![false; n],
                 final_obs: vec![0.0; n * obs_dim],
+                terms: vec![RewardTerms::default(); n],
             },
             chunk: n.div_ceil(threads * CHUNKS_PER_THREAD),
             envs,
@@ -189,6 +193,7 @@ impl VecEnv {
                 &mut out.rewards,
                 &mut out.terminated,
                 &mut out.truncated,
+                &mut out.terms,
             )?,
             Some(pool) => pool.install(|| {
                 self.envs
@@ -199,10 +204,11 @@ impl VecEnv {
                     .zip(out.rewards.par_chunks_mut(c))
                     .zip(out.terminated.par_chunks_mut(c))
                     .zip(out.truncated.par_chunks_mut(c))
+                    .zip(out.terms.par_chunks_mut(c))
                     .enumerate()
-                    .try_for_each(|(k, ((((((e, ac), o), f), r), te), tr))| {
+                    .try_for_each(|(k, (((((((e, ac), o), f), r), te), tr), ts))| {
                         let m = active.map(|m| &m[k * c..(k * c + e.len())]);
-                        step_chunk(e, ac, m, o, f, r, te, tr)
+                        step_chunk(e, ac, m, o, f, r, te, tr, ts)
                     })
             })?,
         }
@@ -222,6 +228,7 @@ fn step_chunk(
     rewards: &mut [f64],
     terminated: &mut [bool],
     truncated: &mut [bool],
+    terms: &mut [RewardTerms],
 ) -> Result<(), EnvError> {
     let Some(first) = envs.first() else {
         return Ok(());
@@ -232,6 +239,7 @@ fn step_chunk(
             rewards[i] = 0.0;
             terminated[i] = false;
             truncated[i] = false;
+            terms[i] = RewardTerms::default();
             continue;
         }
         let row = &mut obs[i * d..(i + 1) * d];
@@ -239,6 +247,7 @@ fn step_chunk(
         rewards[i] = o.reward;
         terminated[i] = o.terminated;
         truncated[i] = o.truncated;
+        terms[i] = o.terms;
         if o.terminated || o.truncated {
             final_obs[i * d..(i + 1) * d].copy_from_slice(row);
             env.reset_into(None, row)?;

@@ -107,6 +107,7 @@ fn vec_env_matches_single_envs_and_autoresets() {
         for (i, e) in singles.iter_mut().enumerate() {
             let one = e.step(&a[i * 3..(i + 1) * 3]).unwrap();
             assert_eq!(one.reward, s.rewards[i]);
+            assert_eq!(one.terms, s.terms[i]);
             assert_eq!(one.terminated, s.terminated[i]);
             if one.terminated || one.truncated {
                 assert_eq!(one.obs, s.final_obs[i * d..(i + 1) * d]);

@@ -87,6 +87,7 @@ impl Trainer {
                     &self.expert,
                     &mut labels,
                     cfg.refine.iterations,
+                    cfg.refine.effort,
                     &self.norm.std,
                 )?;
                 // How far the labels pi learns from are from the expert's actions: reported,
@@ -122,6 +123,7 @@ impl Trainer {
                     &pairs,
                     &mut back,
                     cfg.refine.iterations,
+                    cfg.refine.effort,
                     &self.norm.std,
                 )?;
                 let mut states = self.expert.states.clone();

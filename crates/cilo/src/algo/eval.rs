@@ -36,11 +36,82 @@ pub struct Evaluation {
     pub p_top10_std: f64,
     /// AER of the ten best episodes.
     pub aer_top10_mean: f64,
+    /// Mean episode length, steps.
+    pub len_mean: f64,
+    /// Episodes that ended by the task's rule (a fall) before the time limit.
+    pub terminated: usize,
+    /// Where the return comes from: each of the task's reward terms (Gymnasium's `info` keys,
+    /// costs negative) summed over an episode, mean and standard deviation over the episodes.
+    pub reward_terms: Vec<TermSummary>,
+    /// How hard pi pushes on each action dimension: the root mean square of its (clipped)
+    /// actions over every step of the episodes. With the expert's below, where a control cost
+    /// (`reward_ctrl`) differs from the expert's, this says on which joints.
+    pub action_rms: Vec<f64>,
+    /// The same of the run's expert actions (clipped to the bounds, as stepping them does).
+    pub expert_action_rms: Vec<f64>,
     /// The references used.
     pub references: References,
     /// How pi's weights were stored for the rollouts: `f32` (as trained), `f16` or `bf16` (the
     /// low-latency predictor of `nn::latency`).
     pub precision: String,
+}
+
+/// One reward term over the evaluation's episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TermSummary {
+    /// Gymnasium's `info` key (`reward_forward`, `reward_ctrl`, `reward_contact`,
+    /// `reward_survive`, ...).
+    pub name: String,
+    /// Mean over episodes of the term's sum over the episode.
+    pub mean: f64,
+    /// Standard deviation over episodes.
+    pub std: f64,
+}
+
+/// Each reward term's per-episode sum, summarised over `episodes`, in the task's order.
+pub fn term_summaries(episodes: &[super::rollout::Episode]) -> Vec<TermSummary> {
+    let mut names: Vec<&str> = Vec::new();
+    for e in episodes {
+        for (name, _) in &e.terms {
+            if !names.contains(name) {
+                names.push(name);
+            }
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let sums: Vec<f64> = episodes
+                .iter()
+                .map(|e| {
+                    e.terms
+                        .iter()
+                        .find(|(n, _)| *n == name)
+                        .map_or(0.0, |(_, v)| *v)
+                })
+                .collect();
+            let (mean, std) = mean_std(&sums);
+            TermSummary {
+                name: name.to_string(),
+                mean,
+                std,
+            }
+        })
+        .collect()
+}
+
+/// The root mean square of each column of `rows` (`a` columns); zeros for no rows.
+pub fn action_rms(rows: &[f64], a: usize) -> Vec<f64> {
+    let n = rows.len() / a.max(1);
+    let mut sums = vec![0.0; a];
+    for row in rows.chunks_exact(a) {
+        for (s, x) in sums.iter_mut().zip(row) {
+            *s += x * x;
+        }
+    }
+    sums.iter()
+        .map(|s| if n == 0 { 0.0 } else { (s / n as f64).sqrt() })
+        .collect()
 }
 
 /// Evaluates the `which` checkpoint (`best` or `last`) of the run in `dir` on `episodes` fresh
@@ -64,7 +135,7 @@ pub fn evaluate_at(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    let (cfg, _, _, refs) = open_run(dir)?;
+    let (cfg, expert, _, refs) = open_run(dir)?;
     let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
@@ -106,6 +177,29 @@ pub fn evaluate_at(
         },
         None,
     )?;
+    let reward_terms = term_summaries(&eps);
+    let (low, high) = {
+        let s = venv.action_space();
+        (s.low.clone(), s.high.clone())
+    };
+    let clipped: Vec<f64> = expert
+        .actions
+        .chunks_exact(a)
+        .flat_map(|row| {
+            row.iter()
+                .enumerate()
+                .map(|(j, &x)| x.clamp(low[j], high[j]))
+        })
+        .collect();
+    let expert_action_rms = action_rms(&clipped, a);
+    let action_rms = action_rms(
+        &eps.iter()
+            .flat_map(|e| e.actions.iter().copied())
+            .collect::<Vec<_>>(),
+        a,
+    );
+    let len_mean = eps.iter().map(|e| e.len as f64).sum::<f64>() / eps.len().max(1) as f64;
+    let terminated = eps.iter().filter(|e| e.terminated).count();
     let mut returns: Vec<f64> = eps.iter().map(|e| e.ret).collect();
     let p = |r: &[f64]| -> Vec<f64> {
         r.iter()
@@ -128,6 +222,11 @@ pub fn evaluate_at(
         p_top10_mean,
         p_top10_std,
         aer_top10_mean: mean_std(top).0,
+        len_mean,
+        terminated,
+        reward_terms,
+        action_rms,
+        expert_action_rms,
         references: refs,
         precision: match precision {
             None => "f32",
@@ -176,4 +275,41 @@ pub(crate) fn checkpoint_dir(dir: &Path, which: &str) -> Result<std::path::PathB
             ckpt_dir.display()
         ))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::rollout::Episode;
+
+    #[test]
+    fn action_rms_is_per_column() {
+        let rms = action_rms(&[3.0, 1.0, -4.0, 1.0], 2);
+        assert!(
+            (rms[0] - 12.5f64.sqrt()).abs() < 1e-12 && rms[1] == 1.0,
+            "{rms:?}"
+        );
+        assert_eq!(action_rms(&[], 3), vec![0.0; 3]);
+    }
+
+    #[test]
+    fn a_term_missing_from_an_episode_counts_as_zero_there() {
+        let ep = |terms: Vec<(&'static str, f64)>| Episode {
+            states: vec![],
+            actions: vec![],
+            ret: 0.0,
+            terms,
+            len: 0,
+            terminated: false,
+            signature: vec![],
+        };
+        let eps = [
+            ep(vec![("reward_forward", 4.0), ("reward_ctrl", -1.0)]),
+            ep(vec![("reward_forward", 2.0)]),
+        ];
+        let t = term_summaries(&eps);
+        assert_eq!(t.len(), 2);
+        assert_eq!((t[0].name.as_str(), t[0].mean), ("reward_forward", 3.0));
+        assert_eq!((t[1].name.as_str(), t[1].mean), ("reward_ctrl", -0.5));
+    }
 }

@@ -261,15 +261,19 @@ const REFINE_CHUNK: usize = 256;
 /// `|(step(s_t, a) - s_{t+1}) / scale|^2` over the action box, each with a forward-difference
 /// Jacobian (one simulator step per action dimension, the difference taken inwards at a bound)
 /// and accepted only if it lowers the residual (else halved, twice at most). So the label
-/// becomes an action that leads where the expert went, as far as the simulator can tell. It
-/// reads no expert action; it needs a simulator that can be set to a state. Returns the
-/// simulator steps taken. The same labels and `pairs` give the same result in any thread
+/// becomes an action that leads where the expert went, as far as the simulator can tell. With
+/// `effort` w > 0 the search minimises `|r|^2 + w |a|^2` instead: of the actions that lead about
+/// as close, the smallest, so a direction the next state hardly depends on (where the residual
+/// cannot tell actions apart) is pulled towards zero instead of keeping M's guess. It reads no
+/// expert action; it needs a simulator that can be set to a state. Returns the simulator steps
+/// taken. The same labels and `pairs` give the same result in any thread
 /// count: every pair starts from a reset simulator.
 pub fn refine_labels(
     spec: &str,
     pairs: &Transitions,
     labels: &mut [f32],
     iterations: usize,
+    effort: f64,
     scale: &[f32],
 ) -> Result<u64, TrainError> {
     use rayon::prelude::*;
@@ -296,12 +300,24 @@ pub fn refine_labels(
                 let i = c * REFINE_CHUNK + k;
                 let s = &pairs.states[i * d..(i + 1) * d];
                 let target = &pairs.next_states[i * d..(i + 1) * d];
-                steps += refine_one(&mut sim, (&low, &high), s, target, label, iterations, scale)?;
+                let search = Search {
+                    iterations,
+                    effort,
+                    scale,
+                };
+                steps += refine_one(&mut sim, (&low, &high), s, target, label, &search)?;
             }
             Ok(steps)
         })
         .collect::<Result<Vec<u64>, TrainError>>()?;
     Ok(steps.iter().sum())
+}
+
+/// The settings of one label's search in [`refine_labels`].
+struct Search<'a> {
+    iterations: usize,
+    effort: f64,
+    scale: &'a [f32],
 }
 
 /// [`refine_labels`] for one pair; returns the simulator steps taken.
@@ -311,9 +327,13 @@ fn refine_one(
     s: &[f32],
     target: &[f32],
     label: &mut [f32],
-    iterations: usize,
-    scale: &[f32],
+    search: &Search,
 ) -> Result<u64, TrainError> {
+    let Search {
+        iterations,
+        effort,
+        scale,
+    } = *search;
     let a = label.len();
     let mut steps = 0u64;
     let mut residual = |sim: &mut StateSetter, action: &[f64]| -> Result<Vec<f64>, TrainError> {
@@ -326,12 +346,14 @@ fn refine_one(
             .map(|((&x, &t), &sd)| (x - f64::from(t)) / f64::from(sd))
             .collect())
     };
-    let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let cost = |r: &[f64], act: &[f64]| {
+        r.iter().map(|x| x * x).sum::<f64>() + effort * act.iter().map(|x| x * x).sum::<f64>()
+    };
     let mut act: Vec<f64> = (0..a)
         .map(|j| f64::from(label[j]).clamp(low[j], high[j]))
         .collect();
     let mut r0 = residual(sim, &act)?;
-    let mut c0 = cost(&r0);
+    let mut c0 = cost(&r0, &act);
     for _ in 0..iterations {
         // Forward differences, inwards at a bound.
         let mut jac = vec![0.0; r0.len() * a];
@@ -345,7 +367,7 @@ fn refine_one(
                 jac[row * a + j] = (x - y) / h;
             }
         }
-        let Some(delta) = gauss_newton_step(&jac, &r0, a) else {
+        let Some(delta) = gauss_newton_step(&jac, &r0, &act, effort) else {
             break;
         };
         let mut accepted = false;
@@ -355,7 +377,7 @@ fn refine_one(
                 .map(|j| (act[j] + step * delta[j]).clamp(low[j], high[j]))
                 .collect();
             let r = residual(sim, &cand)?;
-            let c = cost(&r);
+            let c = cost(&r, &cand);
             if c < c0 {
                 (act, r0, c0, accepted) = (cand, r, c, true);
                 break;
@@ -372,11 +394,12 @@ fn refine_one(
     Ok(steps)
 }
 
-/// The Gauss-Newton step `-(J^T J + lambda I)^{-1} J^T r` for a row-major `(rows, a)` Jacobian,
-/// with `lambda` a millionth of the mean diagonal (so a direction the state does not depend on
-/// moves nothing); `None` if the system is singular anyway.
-fn gauss_newton_step(jac: &[f64], r: &[f64], a: usize) -> Option<Vec<f64>> {
-    let rows = r.len();
+/// The Gauss-Newton step of `|r|^2 + effort |act|^2`, that is
+/// `-(J^T J + (lambda + effort) I)^{-1} (J^T r + effort act)`, for a row-major `(rows, a)`
+/// Jacobian, with `lambda` a millionth of the mean diagonal (so without effort a direction the
+/// state does not depend on moves nothing); `None` if the system is singular anyway.
+fn gauss_newton_step(jac: &[f64], r: &[f64], act: &[f64], effort: f64) -> Option<Vec<f64>> {
+    let (rows, a) = (r.len(), act.len());
     let mut m = vec![0.0; a * a];
     let mut g = vec![0.0; a];
     for row in 0..rows {
@@ -390,7 +413,8 @@ fn gauss_newton_step(jac: &[f64], r: &[f64], a: usize) -> Option<Vec<f64>> {
     }
     let lambda = 1e-6 * (0..a).map(|p| m[p * a + p]).sum::<f64>() / a as f64 + 1e-12;
     for p in 0..a {
-        m[p * a + p] += lambda;
+        m[p * a + p] += lambda + effort;
+        g[p] -= effort * act[p];
     }
     // Cholesky, in place (lower triangle), then the two triangular solves.
     for p in 0..a {

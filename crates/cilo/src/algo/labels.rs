@@ -6,11 +6,12 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::eval::action_rms;
 use super::eval::checkpoint_dir;
 use super::expert_starts::replay_actions;
 use super::state;
 use super::steps::label_expert;
-use super::trainer::{build_inverse_model, dataset_transitions, open_run};
+use super::trainer::{build_inverse_model, build_policy, dataset_transitions, open_run};
 use super::TrainError;
 use crate::config::Method;
 
@@ -52,6 +53,18 @@ pub struct LabelReport {
     /// The same with the expert's own actions: the floor that the rounding of the stored states
     /// leaves (about 0).
     pub replay_state_error_expert: Option<f64>,
+    /// How large the actions are, per dimension (root mean square over the expert's
+    /// transitions, clipped to the action box): the expert's own.
+    pub expert_rms_per_dim: Vec<f64>,
+    /// The same of M's labels.
+    pub label_rms_per_dim: Vec<f64>,
+    /// The same of the checkpoint's pi on the expert's states: where pi pushes harder or softer
+    /// than the expert on the expert's own states (its control cost), apart from where its own
+    /// rollouts go.
+    pub pi_rms_per_dim: Vec<f64>,
+    /// pi's mean absolute error against the expert's actions on the expert's states, per
+    /// dimension.
+    pub pi_mae_per_dim: Vec<f64>,
 }
 
 /// Labels the expert transitions of the run in `dir` with the M of its `which` checkpoint and
@@ -71,6 +84,35 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
     let (norm, progress) = state::load_inverse_model(&ckpt, &mut m, d)?;
     let pairs = dataset_transitions(&expert, 0..expert.len());
     let labels = label_expert(&mut m, &pairs, &norm)?;
+    let mut pi = build_policy(&cfg, d, a)?;
+    let (pi_norm, _) = state::load_policy(&ckpt, &mut pi, d)?;
+    let pi_actions: Vec<f64> = pi
+        .predict(&pi_norm.apply_f64(&expert.states))
+        .map_err(|e| TrainError::Corrupt(format!("{}: pi: {e}", ckpt.display())))?
+        .iter()
+        .map(|&v| f64::from(v))
+        .collect();
+    let clip = |rows: &[f64]| -> Vec<f64> {
+        rows.chunks_exact(a)
+            .flat_map(|r| {
+                r.iter()
+                    .enumerate()
+                    .map(|(j, &x)| x.clamp(space.low[j], space.high[j]))
+            })
+            .collect()
+    };
+    let expert_clipped = clip(&expert.actions);
+    let pi_clipped = clip(&pi_actions);
+    let label_clipped = clip(&labels.iter().map(|&v| f64::from(v)).collect::<Vec<_>>());
+    let mut pi_mae = vec![0.0; a];
+    for (p, y) in pi_clipped
+        .chunks_exact(a)
+        .zip(expert_clipped.chunks_exact(a))
+    {
+        for j in 0..a {
+            pi_mae[j] += (p[j] - y[j]).abs() / expert.len().max(1) as f64;
+        }
+    }
 
     let mut per_dim = vec![(0.0, 0usize); a];
     // (sum of errors, count) per group.
@@ -143,5 +185,9 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
         mae_after_launch: mean(after),
         replay_state_error,
         replay_state_error_expert,
+        expert_rms_per_dim: action_rms(&expert_clipped, a),
+        label_rms_per_dim: action_rms(&label_clipped, a),
+        pi_rms_per_dim: action_rms(&pi_clipped, a),
+        pi_mae_per_dim: pi_mae,
     })
 }

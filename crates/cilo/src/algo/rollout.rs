@@ -14,6 +14,9 @@ pub struct Episode {
     pub actions: Vec<f64>,
     /// The undiscounted return.
     pub ret: f64,
+    /// The return's named terms summed over the episode (Gymnasium's `info` keys, e.g.
+    /// `reward_forward`, `reward_ctrl`; costs negative), in the task's order.
+    pub terms: Vec<(&'static str, f64)>,
     /// The number of steps.
     pub len: usize,
     /// Whether it ended by termination (not the time limit).
@@ -52,6 +55,7 @@ where
         let mut paths: Vec<Vec<f64>> = (0..n).map(|i| obs[i * d..(i + 1) * d].to_vec()).collect();
         let mut acts: Vec<Vec<f64>> = vec![Vec::new(); n];
         let mut rets = vec![0.0; n];
+        let mut terms: Vec<Vec<(&'static str, f64)>> = vec![Vec::new(); n];
         let mut actions = vec![0.0; n * a];
         while current.iter().any(Option::is_some) {
             let active: Vec<usize> = (0..n).filter(|&i| current[i].is_some()).collect();
@@ -81,6 +85,7 @@ where
             for &i in &active {
                 acts[i].extend_from_slice(&actions[i * a..(i + 1) * a]);
                 rets[i] += step.rewards[i];
+                add_terms(&mut terms[i], &step.terms[i]);
                 let done = step.terminated[i] || step.truncated[i];
                 let last = if done {
                     &step.final_obs[i * d..(i + 1) * d]
@@ -96,6 +101,7 @@ where
                     states: std::mem::replace(&mut paths[i], step.obs[i * d..(i + 1) * d].to_vec()),
                     actions: std::mem::take(&mut acts[i]),
                     ret: std::mem::replace(&mut rets[i], 0.0),
+                    terms: std::mem::take(&mut terms[i]),
                     terminated: step.terminated[i],
                     signature: Vec::new(),
                 };
@@ -130,6 +136,16 @@ where
         .collect())
 }
 
+/// Adds one step's reward terms to an episode's sums.
+fn add_terms(sums: &mut Vec<(&'static str, f64)>, step: &envs::RewardTerms) {
+    for (name, value) in step.iter() {
+        match sums.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, sum)) => *sum += value,
+            None => sums.push((name, value)),
+        }
+    }
+}
+
 /// Errors of a rollout.
 #[derive(Debug, thiserror::Error)]
 pub enum RolloutError {
@@ -142,4 +158,31 @@ pub enum RolloutError {
     /// A signature could not be computed.
     #[error("signature of an episode: {0}")]
     Signature(pathsig::SigError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_episodes_reward_terms_add_up_to_its_return() {
+        for (task, a) in [("Hopper-v5", 3), ("Ant-v5", 8), ("Swimmer-v5", 2)] {
+            let mut venv = VecEnv::new(task, 3, 1).unwrap();
+            let eps = rollout(&mut venv, 4, 7, |_, rows| Ok(vec![0.4; rows * a]), None).unwrap();
+            for e in &eps {
+                let names: Vec<&str> = e.terms.iter().map(|(n, _)| *n).collect();
+                assert!(names.contains(&"reward_ctrl"), "{task}: {names:?}");
+                let sum: f64 = e.terms.iter().map(|(_, v)| v).sum();
+                assert!(
+                    (sum - e.ret).abs() <= 1e-9 * e.ret.abs().max(1.0),
+                    "{task}: terms {:?} sum to {sum}, the return is {}",
+                    e.terms,
+                    e.ret
+                );
+                // A constant action of 0.4 costs the same every step.
+                let ctrl = e.terms.iter().find(|(n, _)| *n == "reward_ctrl").unwrap().1;
+                assert!(ctrl < 0.0, "{task}: {ctrl}");
+            }
+        }
+    }
 }

@@ -70,6 +70,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             e.p_top10_mean, e.p_top10_std, e.aer_top10_mean
         );
         println!(
+            "  episodes: mean length {:.1} steps; {} of {} ended by the task's rule (a fall) before the time limit",
+            e.len_mean, e.terminated, e.episodes
+        );
+        if !e.reward_terms.is_empty() {
+            let terms: Vec<String> = e
+                .reward_terms
+                .iter()
+                .map(|t| format!("{} {:.2} +- {:.2}", t.name, t.mean, t.std))
+                .collect();
+            println!("  return per episode, by term: {}", terms.join(", "));
+        }
+        let fmt = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "  action RMS per dimension: pi {}; the run's expert {}",
+            fmt(&e.action_rms),
+            fmt(&e.expert_action_rms)
+        );
+        println!(
             "  references: expert return {:.2}, random return {:.2}",
             e.references.expert, e.references.random
         );
@@ -113,5 +136,21 @@ fn labels(args: &Args) -> anyhow::Result<()> {
         ),
         _ => println!("  not replayed: the observation is not the simulator's state"),
     }
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.3}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "  action RMS per dimension on the expert's states: the expert {}; M's labels {}; pi {}",
+        fmt(&r.expert_rms_per_dim),
+        fmt(&r.label_rms_per_dim),
+        fmt(&r.pi_rms_per_dim)
+    );
+    println!(
+        "  pi against the expert's actions there, per dimension: {}",
+        fmt(&r.pi_mae_per_dim)
+    );
     Ok(())
 }
