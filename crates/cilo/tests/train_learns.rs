@@ -30,6 +30,26 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
             e.p_mean
         );
     }
+    // Where the return comes from: one return per episode, whose mean is the AER, and the
+    // reward's terms, which add up to it; the size of pi's actions next to the expert's.
+    let e = evaluate(&tmp.path().join("cilo"), "best", 20, 2).unwrap();
+    assert_eq!(e.returns.len(), 20);
+    let mean = e.returns.iter().sum::<f64>() / 20.0;
+    assert!(
+        (mean - e.aer_mean).abs() < 1e-9,
+        "{mean} against {}",
+        e.aer_mean
+    );
+    let terms: f64 = e.reward_terms.iter().map(|t| t.mean).sum();
+    assert!(!e.reward_terms.is_empty());
+    assert!(
+        (terms - e.aer_mean).abs() < 1e-6,
+        "{terms} against {}",
+        e.aer_mean
+    );
+    assert!(e.len_mean > 0.0 && e.terminated <= 20);
+    assert_eq!((e.action_rms.len(), e.expert_action_rms.len()), (1, 1));
+    assert!(e.action_rms[0] > 0.0 && e.expert_action_rms[0] > 0.0);
     // `cilo eval --labels` reads the checkpoint's M and labels as the run did: its error on the
     // expert is the last metrics row's.
     let dir = tmp.path().join("cilo");
@@ -46,6 +66,9 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         .unwrap();
     assert!((r.mae - logged).abs() < 1e-9, "{} against {logged}", r.mae);
     assert_eq!(r.iteration, 2);
+    assert_eq!(r.label_rms_per_dim.len(), 1);
+    assert_eq!(r.pi_mae_per_dim.len(), 1);
+    assert!(r.pi_rms_per_dim[0] > 0.0 && r.expert_rms_per_dim[0] > 0.0);
     assert!((0.0..=1.0).contains(&r.at_bound_share));
     let weighted = r.at_bound_share * r.mae_at_bound.max(0.0)
         + (1.0 - r.at_bound_share) * r.mae_inside.max(0.0);

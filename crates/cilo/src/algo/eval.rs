@@ -36,6 +36,8 @@ pub struct Evaluation {
     pub p_top10_std: f64,
     /// AER of the ten best episodes.
     pub aer_top10_mean: f64,
+    /// Every episode's return, in episode order (the seeds' order).
+    pub returns: Vec<f64>,
     /// Mean episode length, steps.
     pub len_mean: f64,
     /// Episodes that ended by the task's rule (a fall) before the time limit.
@@ -200,7 +202,8 @@ pub fn evaluate_at(
     );
     let len_mean = eps.iter().map(|e| e.len as f64).sum::<f64>() / eps.len().max(1) as f64;
     let terminated = eps.iter().filter(|e| e.terminated).count();
-    let mut returns: Vec<f64> = eps.iter().map(|e| e.ret).collect();
+    let in_order: Vec<f64> = eps.iter().map(|e| e.ret).collect();
+    let mut returns = in_order.clone();
     let p = |r: &[f64]| -> Vec<f64> {
         r.iter()
             .map(|&x| performance(x, refs.expert, refs.random))
@@ -222,6 +225,7 @@ pub fn evaluate_at(
         p_top10_mean,
         p_top10_std,
         aer_top10_mean: mean_std(top).0,
+        returns: in_order,
         len_mean,
         terminated,
         reward_terms,

@@ -73,6 +73,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "  episodes: mean length {:.1} steps; {} of {} ended by the task's rule (a fall) before the time limit",
             e.len_mean, e.terminated, e.episodes
         );
+        let mut sorted = e.returns.clone();
+        sorted.sort_by(f64::total_cmp);
+        if !sorted.is_empty() {
+            let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+            println!(
+                "  returns: min {:.1}, 10% {:.1}, median {:.1}, 90% {:.1}, max {:.1}",
+                at(0.0),
+                at(0.1),
+                at(0.5),
+                at(0.9),
+                at(1.0)
+            );
+        }
         if !e.reward_terms.is_empty() {
             let terms: Vec<String> = e
                 .reward_terms
