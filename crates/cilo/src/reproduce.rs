@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use crate::algo::trainer::files;
 use crate::algo::{evaluate, TrainError, Trainer};
-use crate::config::{Config, ConfigError};
+use crate::config::{Config, ConfigError, Method};
 use crate::data::{Dataset, Layout};
 use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
@@ -436,11 +436,21 @@ fn table_group(
 /// preset's name is not a setting (training never reads it): a run trained under another preset,
 /// or under one with `--set`s, that resolved to the same settings is the same run, and is kept
 /// (`results.md` names its preset). Returns the preset the stored configuration names.
+///
+/// Nor is the label search (`refine.*`) a setting of a BC run: BC learns the expert's own
+/// actions and has no labels to refine, so a preset that turns the search on for a task keeps
+/// that task's BC runs.
 fn check_same_config(dir: &Path, asked: &Config) -> Result<String, TrainError> {
     let path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
     let mut stored = Config::from_toml(&text, &path.display().to_string())?;
     let preset = std::mem::replace(&mut stored.preset, asked.preset.clone());
+    let mut asked = asked.clone();
+    if stored.method == Method::Bc && asked.method == Method::Bc {
+        stored.refine = Default::default();
+        asked.refine = Default::default();
+    }
+    let asked = &asked;
     if stored == *asked {
         return Ok(preset);
     }

@@ -109,6 +109,13 @@ fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
             && md.contains(&format!("{DEMO_ENV} bc seed 0 (`states`)")),
         "{md}"
     );
+    // The label search is not a setting of BC, which has no labels: a preset that turns it on
+    // keeps the BC run (and tables it).
+    let mut refined = recovery.clone();
+    refined.overrides.push("refine.iterations=3".into());
+    let rows = reproduce(&refined, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
+    assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
     // Other settings are still refused.
     recovery.overrides.push("recovery.noise=0.2".into());
     let e = reproduce(&recovery, &out, |_| {}, |_, _| {}).expect_err("other settings");
