@@ -884,9 +884,12 @@ mod tests {
         );
         for task in preset_tasks("recovery").unwrap() {
             let mut overrides = vec!["selection_episodes=50".to_string()];
-            let refined = task == "Hopper-v5" || task == "Swimmer-v5";
+            let refined = ["Hopper-v5", "Swimmer-v5", "Ant-v5"].contains(&task.as_str());
             if refined {
                 overrides.push("refine.iterations=3".into());
+            }
+            if task == "Ant-v5" {
+                overrides.push("refine.effort=1e-3".into());
             }
             let falling_rate = task == "InvertedPendulum-v5";
             if falling_rate {
