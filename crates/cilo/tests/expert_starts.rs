@@ -192,12 +192,7 @@ fn refined_labels_lead_where_the_expert_went_in_any_thread_count() {
     let pairs = dataset_transitions(&expert, 0..600);
     let a = pairs.act_dim;
     // Labels off by up to 0.5 (in a box of +-3), as a poor M's would be.
-    let noisy: Vec<f32> = pairs
-        .actions
-        .iter()
-        .enumerate()
-        .map(|(i, &x)| x + 0.5 * ((i * 7919 % 13) as f32 / 6.0 - 1.0))
-        .collect();
+    let noisy = off_by_up_to_half(&pairs.actions);
     let scale = vec![1.0f32; pairs.obs_dim];
     let refine = |iterations: usize, threads: usize| {
         let mut labels = noisy.clone();
@@ -243,12 +238,7 @@ fn refined_labels_lead_where_the_expert_went_in_any_thread_count() {
 fn an_effort_term_keeps_the_smaller_of_the_actions_that_lead_as_close() {
     let expert = demo_expert(0).unwrap();
     let pairs = dataset_transitions(&expert, 0..400);
-    let noisy: Vec<f32> = pairs
-        .actions
-        .iter()
-        .enumerate()
-        .map(|(i, &x)| x + 0.5 * ((i * 7919 % 13) as f32 / 6.0 - 1.0))
-        .collect();
+    let noisy = off_by_up_to_half(&pairs.actions);
     let scale = vec![1.0f32; pairs.obs_dim];
     let refine = |effort: f64| {
         let mut labels = noisy.clone();
@@ -289,4 +279,13 @@ fn an_effort_term_keeps_the_smaller_of_the_actions_that_lead_as_close() {
     let mut again = noisy.clone();
     refine_labels(DEMO_ENV, &pairs, &mut again, 3, 0.0, &scale).unwrap();
     assert_eq!(again, plain);
+}
+
+/// Labels off by up to 0.5 (in a box of +-3), as a poor M's would be: deterministic.
+fn off_by_up_to_half(actions: &[f32]) -> Vec<f32> {
+    actions
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| x + 0.5 * ((i * 7919 % 13) as f32 / 6.0 - 1.0))
+        .collect()
 }

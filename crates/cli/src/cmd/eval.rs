@@ -94,16 +94,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .collect();
             println!("  return per episode, by term: {}", terms.join(", "));
         }
-        let fmt = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:.3}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
         println!(
             "  action RMS per dimension: pi {}; the run's expert {}",
-            fmt(&e.action_rms),
-            fmt(&e.expert_action_rms)
+            per_dim(&e.action_rms),
+            per_dim(&e.expert_action_rms)
         );
         println!(
             "  references: expert return {:.2}, random return {:.2}",
@@ -149,21 +143,23 @@ fn labels(args: &Args) -> anyhow::Result<()> {
         ),
         _ => println!("  not replayed: the observation is not the simulator's state"),
     }
-    let fmt = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:.3}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
     println!(
         "  action RMS per dimension on the expert's states: the expert {}; M's labels {}; pi {}",
-        fmt(&r.expert_rms_per_dim),
-        fmt(&r.label_rms_per_dim),
-        fmt(&r.pi_rms_per_dim)
+        per_dim(&r.expert_rms_per_dim),
+        per_dim(&r.label_rms_per_dim),
+        per_dim(&r.pi_rms_per_dim)
     );
     println!(
         "  pi against the expert's actions there, per dimension: {}",
-        fmt(&r.pi_mae_per_dim)
+        per_dim(&r.pi_mae_per_dim)
     );
     Ok(())
+}
+
+/// Per-dimension figures on one line, three decimals each.
+fn per_dim(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.3}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
