@@ -285,6 +285,14 @@ fn refined_labels_are_closer_to_the_expert_s_actions_and_resume_exactly() {
         with.m_expert_error,
         without.m_expert_error
     );
+    // They also lead closer to the expert's next states, which is measured without its actions.
+    assert!(
+        without.label_replay_error > 0.0
+            && with.label_replay_error < 0.5 * without.label_replay_error,
+        "replay error {} with, {} without",
+        with.label_replay_error,
+        without.label_replay_error
+    );
     // At least a first step and one probe per label (one action dimension): the expert's
     // labels and the 40 recovery labels.
     let labels = data().0.len() as u64 + 40;

@@ -90,13 +90,21 @@ impl Trainer {
                     cfg.refine.effort,
                     &self.norm.std,
                 )?;
-                // How far the labels pi learns from are from the expert's actions: reported,
-                // never used.
+                // How far the labels pi learns from are from the expert's actions, and how far
+                // from the expert's next states they lead: reported, never used.
                 row.m_expert_error = steps::mean_abs_diff(&labels, &self.expert.actions);
+                row.label_replay_error = super::expert_starts::replay_error(
+                    &cfg.env,
+                    &self.expert,
+                    &labels,
+                    &self.norm.std,
+                )?
+                .unwrap_or(f64::NAN);
                 labels
             }
             None => {
                 row.m_expert_error = f64::NAN;
+                row.label_replay_error = f64::NAN;
                 self.expert.actions.clone()
             }
         };

@@ -178,6 +178,35 @@ pub fn replay_actions(
     Ok(Some(reached))
 }
 
+/// How close `actions` lead from the expert's states to where the expert went: the mean over
+/// every state entry of `|reached - next| / scale` (`scale`: a per-dimension standard deviation),
+/// with `reached` from [`replay_actions`]. It needs no expert action, so it measures labels the
+/// way learning from observation can. `None` where `spec`'s observation cannot be set.
+pub fn replay_error(
+    spec: &str,
+    pairs: &Transitions,
+    actions: &[f32],
+    scale: &[f32],
+) -> Result<Option<f64>, TrainError> {
+    let d = pairs.obs_dim;
+    if scale.len() != d {
+        return Err(TrainError::Corrupt(format!(
+            "replay error: {} scales for {d}-dim states",
+            scale.len()
+        )));
+    }
+    let Some(reached) = replay_actions(spec, pairs, actions)? else {
+        return Ok(None);
+    };
+    let sum: f64 = reached
+        .chunks_exact(d)
+        .zip(pairs.next_states.chunks_exact(d))
+        .flat_map(|(r, n)| r.iter().zip(n).zip(scale))
+        .map(|((&r, &n), &sd)| (r - f64::from(n)).abs() / f64::from(sd))
+        .sum();
+    Ok(Some(sum / (pairs.len() * d).max(1) as f64))
+}
+
 /// `transitions` recovery pairs for pi (`recovery`): each starts at an expert state `s_t` drawn
 /// uniformly among those with `horizon` more transitions in the same episode, applies the
 /// labels of transitions `t..t + horizon`, each plus Gaussian noise (`noise` of the box's

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::eval::action_rms;
 use super::eval::checkpoint_dir;
-use super::expert_starts::replay_actions;
+use super::expert_starts::replay_error;
 use super::state;
 use super::steps::label_expert;
 use super::trainer::{build_inverse_model, build_policy, dataset_transitions, open_run};
@@ -151,20 +151,8 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
             }
         }
     }
-    let replay_error = |actions: &[f32]| -> Result<Option<f64>, TrainError> {
-        let Some(reached) = replay_actions(&cfg.env, &pairs, actions)? else {
-            return Ok(None);
-        };
-        let sum: f64 = reached
-            .chunks_exact(d)
-            .zip(pairs.next_states.chunks_exact(d))
-            .flat_map(|(r, n)| r.iter().zip(n).zip(&norm.std))
-            .map(|((&r, &n), &sd)| (r - f64::from(n)).abs() / f64::from(sd))
-            .sum();
-        Ok(Some(sum / (pairs.len() * d).max(1) as f64))
-    };
-    let replay_state_error = replay_error(&labels)?;
-    let replay_state_error_expert = replay_error(&pairs.actions)?;
+    let replay_state_error = replay_error(&cfg.env, &pairs, &labels, &norm.std)?;
+    let replay_state_error_expert = replay_error(&cfg.env, &pairs, &pairs.actions, &norm.std)?;
     let entries = labels.len().max(1);
     let total: f64 = per_dim.iter().map(|p| p.0).sum();
     Ok(LabelReport {

@@ -351,6 +351,7 @@ impl Trainer {
                     ("M/train_loss", row.m_train_loss),
                     ("M/val_error", row.m_val_error),
                     ("M/expert_label_error", row.m_expert_error),
+                    ("M/label_replay_error", row.label_replay_error),
                     ("pi/loss", row.pi_loss),
                     ("D/accuracy", row.d_accuracy),
                     ("D/fooled", row.fooled as f64),

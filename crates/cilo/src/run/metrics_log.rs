@@ -59,6 +59,13 @@ pub struct IterationMetrics {
     /// Runs the process was training during this iteration, this one included (more than 1:
     /// `peak_mb` is theirs together); 0 where not recorded.
     pub runs_in_process: usize,
+    /// How close the labels pi learns (as for `m_expert_error`) lead from the expert's states
+    /// to its next states, one simulator step each: the mean absolute difference in units of the
+    /// state normaliser's standard deviations (raw units without `normalise_states`). Unlike `m_expert_error` it reads no expert action, so learning from
+    /// observation can measure it. A diagnostic (its steps are not in `env_steps`); NaN for BC,
+    /// for tasks whose observation cannot be set as a state, and for rows logged before cilo
+    /// recorded it.
+    pub label_replay_error: f64,
 }
 
 const COLUMNS: &[&str] = &[
@@ -84,16 +91,18 @@ const COLUMNS: &[&str] = &[
     "secs_total",
     "peak_mb",
     "runs_in_process",
+    "label_replay_error",
 ];
 
-/// The columns of logs written before the memory columns: read, and given the new header
-/// when a resumed run rewrites them.
-const COLUMNS_BEFORE_MEMORY: usize = 20;
+/// The headers of older logs, as the number of leading [`COLUMNS`] they hold: before the
+/// memory columns (20), and before `label_replay_error` (22). They are read (the missing
+/// figures as not recorded), and given the full header when a resumed run rewrites them.
+const OLDER_HEADERS: [usize; 2] = [20, 22];
 
 impl IterationMetrics {
     fn to_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{},{}",
             self.iteration,
             self.m_train_loss,
             self.m_val_error,
@@ -115,19 +124,23 @@ impl IterationMetrics {
             self.secs_d,
             self.secs_total,
             self.peak_mb,
-            self.runs_in_process
+            self.runs_in_process,
+            self.label_replay_error
         )
     }
 
-    fn from_row(line: &str) -> Option<IterationMetrics> {
+    /// One row of a log whose header holds the first `columns` of [`COLUMNS`]; `None` for a
+    /// row of another length (one cut short by a kill) or with a field that does not parse.
+    fn from_row(line: &str, columns: usize) -> Option<IterationMetrics> {
         let f: Vec<&str> = line.split(',').collect();
-        let memory = match f.len() {
-            n if n == COLUMNS.len() => true,
-            COLUMNS_BEFORE_MEMORY => false,
-            _ => return None,
-        };
+        if f.len() != columns {
+            return None;
+        }
         let x = |i: usize| f[i].parse::<f64>().ok();
         let n = |i: usize| f[i].parse::<usize>().ok();
+        // A figure the log's header has, or the "not recorded" value where it has not.
+        let x_or_nan = |i: usize| if i < columns { x(i) } else { Some(f64::NAN) };
+        let n_or_0 = |i: usize| if i < columns { n(i) } else { Some(0) };
         Some(IterationMetrics {
             iteration: n(0)?,
             m_train_loss: x(1)?,
@@ -149,8 +162,9 @@ impl IterationMetrics {
             secs_rollout: x(17)?,
             secs_d: x(18)?,
             secs_total: x(19)?,
-            peak_mb: if memory { x(20)? } else { f64::NAN },
-            runs_in_process: if memory { n(21)? } else { 0 },
+            peak_mb: x_or_nan(20)?,
+            runs_in_process: n_or_0(21)?,
+            label_replay_error: x_or_nan(22)?,
         })
     }
 }
@@ -180,19 +194,27 @@ impl MetricsLog {
     pub fn read(path: &Path) -> io::Result<Vec<IterationMetrics>> {
         let reader = BufReader::new(File::open(path)?);
         let mut rows = Vec::new();
+        let mut columns = COLUMNS.len();
         for (i, line) in reader.lines().enumerate() {
             let line = line?;
             if i == 0 {
-                let old = COLUMNS[..COLUMNS_BEFORE_MEMORY].join(",");
-                if line != COLUMNS.join(",") && line != old {
-                    return Err(io::Error::new(
-                        io::ErrorKind::InvalidData,
-                        format!("{}: unexpected header '{line}'", path.display()),
-                    ));
-                }
+                columns = OLDER_HEADERS
+                    .into_iter()
+                    .chain([COLUMNS.len()])
+                    .find(|&n| line == COLUMNS[..n].join(","))
+                    .ok_or_else(|| {
+                        io::Error::new(
+                            io::ErrorKind::InvalidData,
+                            format!(
+                                "{}: unexpected header '{line}' (expected '{}')",
+                                path.display(),
+                                COLUMNS.join(",")
+                            ),
+                        )
+                    })?;
                 continue;
             }
-            rows.extend(IterationMetrics::from_row(&line));
+            rows.extend(IterationMetrics::from_row(&line, columns));
         }
         Ok(rows)
     }
@@ -287,41 +309,55 @@ mod tests {
     }
 
     #[test]
-    fn a_log_from_before_the_memory_columns_is_read_and_resumed_into_the_new_header() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("metrics.csv");
-        let row = IterationMetrics {
-            iteration: 0,
-            p_mean: 0.5,
-            secs_total: 2.0,
-            ..Default::default()
+    fn logs_from_before_the_newer_columns_are_read_and_resumed_into_the_full_header() {
+        for columns in OLDER_HEADERS {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("metrics.csv");
+            let row = IterationMetrics {
+                iteration: 0,
+                p_mean: 0.5,
+                secs_total: 2.0,
+                peak_mb: 99.0,
+                runs_in_process: 1,
+                ..Default::default()
+            }
+            .to_row();
+            let old_row: Vec<&str> = row.split(',').take(columns).collect();
+            let old = format!("{}\n{}\n", COLUMNS[..columns].join(","), old_row.join(","));
+            std::fs::write(&path, old).unwrap();
+            let rows = MetricsLog::read(&path).unwrap();
+            assert_eq!(rows.len(), 1, "{columns} columns");
+            assert_eq!((rows[0].p_mean, rows[0].secs_total), (0.5, 2.0));
+            assert!(rows[0].label_replay_error.is_nan());
+            if columns < 22 {
+                assert!(rows[0].peak_mb.is_nan());
+                assert_eq!(rows[0].runs_in_process, 0);
+            } else {
+                assert_eq!((rows[0].peak_mb, rows[0].runs_in_process), (99.0, 1));
+            }
+            let mut log = MetricsLog::resume(&path, 1).unwrap();
+            log.push(IterationMetrics {
+                iteration: 1,
+                peak_mb: 123.4,
+                runs_in_process: 2,
+                label_replay_error: 0.25,
+                ..Default::default()
+            })
+            .unwrap();
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert_eq!(text.lines().next().unwrap(), COLUMNS.join(","));
+            let rows = MetricsLog::read(&path).unwrap();
+            assert_eq!(rows.len(), 2, "{columns} columns, resumed");
+            assert!(rows[0].label_replay_error.is_nan());
+            assert_eq!(
+                (
+                    rows[1].peak_mb,
+                    rows[1].runs_in_process,
+                    rows[1].label_replay_error
+                ),
+                (123.4, 2, 0.25)
+            );
         }
-        .to_row();
-        let old_row: Vec<&str> = row.split(',').take(COLUMNS_BEFORE_MEMORY).collect();
-        let old = format!(
-            "{}\n{}\n",
-            COLUMNS[..COLUMNS_BEFORE_MEMORY].join(","),
-            old_row.join(",")
-        );
-        std::fs::write(&path, old).unwrap();
-        let rows = MetricsLog::read(&path).unwrap();
-        assert_eq!(rows.len(), 1);
-        assert_eq!((rows[0].p_mean, rows[0].secs_total), (0.5, 2.0));
-        assert!(rows[0].peak_mb.is_nan());
-        assert_eq!(rows[0].runs_in_process, 0);
-        let mut log = MetricsLog::resume(&path, 1).unwrap();
-        log.push(IterationMetrics {
-            iteration: 1,
-            peak_mb: 123.4,
-            runs_in_process: 2,
-            ..Default::default()
-        })
-        .unwrap();
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert_eq!(text.lines().next().unwrap(), COLUMNS.join(","));
-        let rows = MetricsLog::read(&path).unwrap();
-        assert!(rows[0].peak_mb.is_nan());
-        assert_eq!((rows[1].peak_mb, rows[1].runs_in_process), (123.4, 2));
     }
 
     #[test]
