@@ -60,11 +60,11 @@ pub struct IterationMetrics {
     /// `peak_mb` is theirs together); 0 where not recorded.
     pub runs_in_process: usize,
     /// How close the labels pi learns (as for `m_expert_error`) lead from the expert's states
-    /// to its next states, one simulator step each: the mean absolute difference in units of the
-    /// state normaliser's standard deviations (raw units without `normalise_states`). Unlike `m_expert_error` it reads no expert action, so learning from
-    /// observation can measure it. A diagnostic (its steps are not in `env_steps`); NaN for BC,
-    /// for tasks whose observation cannot be set as a state, and for rows logged before cilo
-    /// recorded it.
+    /// to its next states, one simulator step each: the mean absolute difference in units of
+    /// the state normaliser's standard deviations (raw units without `normalise_states`).
+    /// Unlike `m_expert_error` it reads no expert action, so learning from observation can
+    /// measure it. A diagnostic (its steps are not in `env_steps`); NaN for BC, for tasks whose
+    /// observation cannot be set as a state, and for rows logged before cilo recorded it.
     pub label_replay_error: f64,
 }
 
