@@ -50,6 +50,12 @@ pub struct Plan {
     /// Table the finished runs only: train none, collect no pool, and list in `results.md` the
     /// runs not trained or not finished (a row then holds fewer seeds).
     pub table_only: bool,
+    /// Extend runs: a run directory whose settings differ from the plan's only in fewer
+    /// iterations is resumed to the plan's count (its `config.toml` amended and the change
+    /// logged in its `config-changes.log`, as `cilo train --resume DIR --iterations N` does)
+    /// instead of refused. Such a run is not the run a fresh directory would give (the greedy
+    /// tail and a falling learning rate follow the iteration count), so `results.md` names it.
+    pub extend: bool,
 }
 
 /// A mean P curve: (task, method, points).
@@ -107,6 +113,9 @@ struct RunPlan {
     /// The preset its directory's `config.toml` names, where that is not the plan's (the same
     /// settings reached another way, see [`check_same_config`]).
     other_preset: Option<String>,
+    /// The iterations its directory is configured for, where `Plan::extend` is to raise them
+    /// to the plan's.
+    extend_from: Option<usize>,
 }
 
 /// The seeds of one task and method, which make one row of the table.
@@ -183,6 +192,16 @@ pub fn reproduce(
                 unfinished.join(", ")
             ),
         ));
+    }
+    // Every run was checked before any is extended: a refused plan changes no directory.
+    for run in groups.iter().flat_map(|g| &g.runs) {
+        if let Some(from) = run.extend_from {
+            crate::algo::amend_run(&run.dir, &[format!("iterations={}", run.cfg.iterations)])?;
+            say(&format!(
+                "{}: extending from {from} to {} iterations",
+                run.label, run.cfg.iterations
+            ));
+        }
     }
     let mut rows = Vec::new();
     let mut curves: Curves = Vec::new();
@@ -273,16 +292,21 @@ fn plan_run(
     overrides.push(format!("method=\"{method}\""));
     overrides.push(format!("seed={seed}"));
     let cfg = Config::resolve(&plan.preset, task, None, &overrides)?;
-    let other_preset = if dir.join(files::CONFIG).exists() {
-        Some(check_same_config(&dir, &cfg)?).filter(|p| *p != cfg.preset)
+    let (other_preset, extend_from) = if dir.join(files::CONFIG).exists() {
+        let stored = check_same_config(&dir, &cfg, plan.extend && !plan.table_only)?;
+        (
+            Some(stored.preset).filter(|p| *p != cfg.preset),
+            stored.extend_from,
+        )
     } else {
-        None
+        (None, None)
     };
     Ok(RunPlan {
         label: format!("{task} {method} seed {seed}"),
         dir,
         cfg,
         other_preset,
+        extend_from,
     })
 }
 
@@ -431,16 +455,25 @@ fn table_group(
     ))
 }
 
+/// What [`check_same_config`] found in a run directory.
+struct StoredRun {
+    /// The preset its `config.toml` names.
+    preset: String,
+    /// Its iterations, where `extend` allowed a run that differs only in fewer of them.
+    extend_from: Option<usize>,
+}
+
 /// Refuses to resume a run whose stored configuration differs from `asked` (e.g. another
-/// `--iterations`): its results would be reported under settings it never ran with. The
+/// `--iterations`): its results would be reported under settings it never ran with; with
+/// `extend`, a run that differs only in fewer iterations is accepted, to be extended. The
 /// preset's name is not a setting (training never reads it): a run trained under another preset,
 /// or under one with `--set`s, that resolved to the same settings is the same run, and is kept
-/// (`results.md` names its preset). Returns the preset the stored configuration names.
+/// (`results.md` names its preset).
 ///
 /// Nor is the label search (`refine.*`) a setting of a BC run: BC learns the expert's own
 /// actions and has no labels to refine, so a preset that turns the search on for a task keeps
 /// that task's BC runs.
-fn check_same_config(dir: &Path, asked: &Config) -> Result<String, TrainError> {
+fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredRun, TrainError> {
     let path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
     let mut stored = Config::from_toml(&text, &path.display().to_string())?;
@@ -452,7 +485,21 @@ fn check_same_config(dir: &Path, asked: &Config) -> Result<String, TrainError> {
     }
     let asked = &asked;
     if stored == *asked {
-        return Ok(preset);
+        return Ok(StoredRun {
+            preset,
+            extend_from: None,
+        });
+    }
+    if extend && stored.iterations < asked.iterations {
+        let from = stored.iterations;
+        let mut longer = stored.clone();
+        longer.iterations = asked.iterations;
+        if longer == *asked {
+            return Ok(StoredRun {
+                preset,
+                extend_from: Some(from),
+            });
+        }
     }
     let (a, b) = (stored.settings(), asked.settings());
     let only = |x: &[String], y: &[String]| -> String {
@@ -494,6 +541,23 @@ fn machines(tabled: &[&RunPlan]) -> Vec<String> {
     seen
 }
 
+/// The tabled runs whose settings were changed on resume, as `TASK METHOD seed N (from
+/// iteration I: key = old -> new, ...)`, from their `config-changes.log`.
+fn amended_runs(tabled: &[&RunPlan]) -> Vec<String> {
+    tabled
+        .iter()
+        .filter_map(|r| {
+            let log = std::fs::read_to_string(r.dir.join(files::CONFIG_CHANGES)).ok()?;
+            let lines: Vec<&str> = log
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
+            (!lines.is_empty()).then(|| format!("{} ({})", r.label, lines.join(", ")))
+        })
+        .collect()
+}
+
 /// The tabled runs trained under another preset's name, as `TASK METHOD seed N (preset)`.
 fn other_presets(tabled: &[&RunPlan]) -> Vec<String> {
     tabled
@@ -531,6 +595,13 @@ fn write_results(
         md.push_str(&format!(
             "Tabled with `--table-only`; not trained or not finished, so not in the table: {}.\n\n",
             unfinished.join(", ")
+        ));
+    }
+    let amended = amended_runs(tabled);
+    if !amended.is_empty() {
+        md.push_str(&format!(
+            "Changed when a run was resumed (settings or machine, from each run's `config-changes.log`), so these runs are not what a fresh directory would give: {}.\n\n",
+            amended.join("; ")
         ));
     }
     let others = other_presets(tabled);

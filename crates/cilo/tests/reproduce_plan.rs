@@ -27,6 +27,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
         .map(String::from)
         .to_vec(),
         table_only: false,
+        extend: false,
     }
 }
 
@@ -396,4 +397,56 @@ fn a_scoped_iteration_count_is_the_runs_and_the_tables() {
     let e = reproduce(&p, &other, |_| {}, |_, _| {}).expect_err("unknown scope");
     assert!(e.to_string().contains("Ant-v5"), "{e}");
     assert!(!other.exists());
+}
+
+#[test]
+fn extend_resumes_finished_runs_to_more_iterations_and_the_table_names_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let out = tmp.path().join("out");
+    reproduce(&plan(expert.clone(), 1), &out, |_| {}, |_, _| {}).unwrap();
+    let run = out.join("runs").join(DEMO_ENV).join("bc/seed0");
+    let config = std::fs::read(run.join("config.toml")).unwrap();
+
+    // Another setting besides the iterations: refused, and the directory left as it was.
+    let mut other = plan(expert.clone(), 2);
+    other.extend = true;
+    other.overrides.push("pi.lr=0.002".into());
+    let e = reproduce(&other, &out, |_| {}, |_, _| {}).expect_err("not only iterations");
+    assert!(e.to_string().contains("pi.lr"), "{e}");
+    assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
+    assert!(!run.join("config-changes.log").exists());
+
+    // Only more iterations: the run goes on from where it stopped (one new iteration).
+    let mut longer = plan(expert.clone(), 2);
+    longer.extend = true;
+    let mut trained = Vec::new();
+    let rows = reproduce(&longer, &out, |_| {}, |_, row| trained.push(row.iteration)).unwrap();
+    assert_eq!(
+        trained,
+        vec![1],
+        "iteration 0 was done; only iteration 1 is trained"
+    );
+    assert_eq!(rows[0].iterations, 2);
+    let log = std::fs::read_to_string(run.join("config-changes.log")).unwrap();
+    assert_eq!(log, "from iteration 1: iterations = 1 -> 2\n");
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains(&format!(
+            "{DEMO_ENV} bc seed 0 (from iteration 1: iterations = 1 -> 2)"
+        )),
+        "the table names the extended run: {md}"
+    );
+
+    // The extended run is now finished at 2: the same plan again trains nothing, with or
+    // without `extend`, and fewer iterations are refused as before.
+    let mut again = 0;
+    reproduce(&longer, &out, |_| {}, |_, _| again += 1).unwrap();
+    longer.extend = false;
+    reproduce(&longer, &out, |_| {}, |_, _| again += 1).unwrap();
+    assert_eq!(again, 0);
+    let mut shorter = plan(expert, 1);
+    shorter.extend = true;
+    let e = reproduce(&shorter, &out, |_| {}, |_, _| {}).expect_err("fewer iterations");
+    assert!(e.to_string().contains("iterations = 2"), "{e}");
 }

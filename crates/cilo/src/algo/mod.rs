@@ -26,7 +26,7 @@ pub enum TrainError {
     #[error("{0} already exists and is not empty; use --resume to continue that run, or pick another --out")]
     RunExists(String),
     /// An existing run directory was configured differently from what is asked of it now.
-    #[error("{dir}: this run was configured with {stored}, but {asked} is asked now; use another --out (or the run's own settings) to keep runs and their table consistent")]
+    #[error("{dir}: this run was configured with {stored}, but {asked} is asked now; use another --out (or the run's own settings) to keep runs and their table consistent, or, where only more iterations are asked, `cilo reproduce --extend` to extend the run")]
     ConfigMismatch {
         /// The run directory.
         dir: String,

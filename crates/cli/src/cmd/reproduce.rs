@@ -48,6 +48,12 @@ pub struct Args {
     /// that are done). For a look at a long reproduction while it runs, or in parts.
     #[arg(long)]
     table_only: bool,
+    /// Extend finished runs to more iterations: a run whose settings differ from the plan's
+    /// only in fewer iterations is resumed to the plan's count (as `cilo train --resume DIR
+    /// --iterations N` would) instead of refused. An extended run is not a fresh run of that
+    /// length (the greedy tail follows the count), and `results.md` lists it.
+    #[arg(long, conflicts_with = "table_only")]
+    extend: bool,
     /// Output directory (re-running skips finished runs and resumes interrupted ones).
     #[arg(long)]
     out: PathBuf,
@@ -87,6 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         jobs: args.jobs,
         overrides: args.set,
         table_only: args.table_only,
+        extend: args.extend,
     };
     let rows = reproduce(
         &plan,
