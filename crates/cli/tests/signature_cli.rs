@@ -167,3 +167,45 @@ fn bad_files_are_named_and_write_nothing() {
         "finite",
     );
 }
+
+#[test]
+fn bench_sig_runs_under_every_simd_cap_and_refuses_an_unknown_one() {
+    for cap in ["portable", "avx2", "avx512"] {
+        let out = cilo(&[
+            "bench",
+            "sig",
+            "--cases",
+            "W5",
+            "--dtype",
+            "f32",
+            "--reps",
+            "1",
+            "--threads",
+            "1",
+            "--json",
+            "--max-simd",
+            cap,
+        ]);
+        assert!(
+            out.status.success(),
+            "{cap}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 1, "{text}");
+        assert_eq!(lines[0]["case"], "W5");
+        assert_eq!(lines[0]["max_simd"], cap, "the cap the timing ran under");
+        assert!(lines[0]["median_ms"].as_f64().unwrap() > 0.0);
+    }
+    let out = cilo(&["bench", "sig", "--max-simd", "sse"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("sse") && err.contains("avx2") && err.contains("portable"),
+        "{err}"
+    );
+}

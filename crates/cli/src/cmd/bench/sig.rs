@@ -22,6 +22,43 @@ pub struct Args {
     /// Only this dtype: `f64` or `f32`.
     #[arg(long)]
     pub dtype: Option<String>,
+    /// The widest kernels the signatures may use (they still check the CPU): to see whether
+    /// this CPU's AVX-512 is faster than its AVX2 (on a core with one 512-bit FMA unit it may
+    /// not be).
+    #[arg(long, value_enum, default_value_t = MaxSimd::Avx512)]
+    pub max_simd: MaxSimd,
+}
+
+/// A cap on the signature kernels' SIMD code paths (`pathsig::SimdLevel`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MaxSimd {
+    /// Portable Rust only.
+    Portable,
+    /// AVX2 and FMA at most.
+    Avx2,
+    /// AVX-512 where the CPU has it (no cap).
+    Avx512,
+}
+
+impl MaxSimd {
+    /// The name `--max-simd` takes.
+    fn name(self) -> &'static str {
+        match self {
+            MaxSimd::Portable => "portable",
+            MaxSimd::Avx2 => "avx2",
+            MaxSimd::Avx512 => "avx512",
+        }
+    }
+}
+
+impl From<MaxSimd> for pathsig::SimdLevel {
+    fn from(m: MaxSimd) -> Self {
+        match m {
+            MaxSimd::Portable => pathsig::SimdLevel::Portable,
+            MaxSimd::Avx2 => pathsig::SimdLevel::Avx2,
+            MaxSimd::Avx512 => pathsig::SimdLevel::Avx512,
+        }
+    }
 }
 
 /// One benchmark shape: `batch` paths of `n` points in `R^d`, signature to `depth`.
@@ -109,6 +146,7 @@ fn time_case<T: pathsig::Scalar>(w: &Workload, paths: &[T], reps: usize) -> anyh
 pub fn run(args: Args) -> anyhow::Result<()> {
     crate::cmd::init_threads(args.threads)?;
     anyhow::ensure!(args.reps >= 1, "--reps must be at least 1");
+    pathsig::set_max_simd_level(args.max_simd.into());
     let threads = rayon::current_num_threads();
     let dtypes: Vec<&str> = match args.dtype.as_deref() {
         None => vec!["f64", "f32"],
@@ -142,7 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let line = serde_json::json!({
                     "case": w.name, "dtype": dt, "threads": threads, "median_ms": ms,
                     "batch": w.batch, "n": w.n, "d": w.d, "depth": w.depth,
-                    "floor_fma": floor, "gfma_per_s": gfma,
+                    "floor_fma": floor, "gfma_per_s": gfma, "max_simd": args.max_simd.name(),
                 });
                 println!("{line}");
             } else {
