@@ -40,17 +40,6 @@ pub enum MaxSimd {
     Avx512,
 }
 
-impl MaxSimd {
-    /// The name `--max-simd` takes.
-    fn name(self) -> &'static str {
-        match self {
-            MaxSimd::Portable => "portable",
-            MaxSimd::Avx2 => "avx2",
-            MaxSimd::Avx512 => "avx512",
-        }
-    }
-}
-
 impl From<MaxSimd> for pathsig::SimdLevel {
     fn from(m: MaxSimd) -> Self {
         match m {
@@ -147,6 +136,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     crate::cmd::init_threads(args.threads)?;
     anyhow::ensure!(args.reps >= 1, "--reps must be at least 1");
     pathsig::set_max_simd_level(args.max_simd.into());
+    // The name `--max-simd` takes, as clap spells it.
+    let max_simd = clap::ValueEnum::to_possible_value(&args.max_simd)
+        .map(|v| v.get_name().to_string())
+        .unwrap_or_default();
     let threads = rayon::current_num_threads();
     let dtypes: Vec<&str> = match args.dtype.as_deref() {
         None => vec!["f64", "f32"],
@@ -180,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let line = serde_json::json!({
                     "case": w.name, "dtype": dt, "threads": threads, "median_ms": ms,
                     "batch": w.batch, "n": w.n, "d": w.d, "depth": w.depth,
-                    "floor_fma": floor, "gfma_per_s": gfma, "max_simd": args.max_simd.name(),
+                    "floor_fma": floor, "gfma_per_s": gfma, "max_simd": max_simd,
                 });
                 println!("{line}");
             } else {
