@@ -50,6 +50,14 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     assert!(e.len_mean > 0.0 && e.terminated <= 20);
     assert_eq!((e.action_rms.len(), e.expert_action_rms.len()), (1, 1));
     assert!(e.action_rms[0] > 0.0 && e.expert_action_rms[0] > 0.0);
+    // How far pi's states are from the expert's, next to how far the expert's own episodes are
+    // from each other.
+    let spread = e
+        .expert_state_distance
+        .clone()
+        .expect("the demo's expert has several episodes");
+    assert!(spread.mean > 0.0 && spread.median <= spread.p90);
+    assert!(e.state_distance.median <= e.state_distance.p90);
     // `cilo eval --labels` reads the checkpoint's M and labels as the run did: its error on the
     // expert is the last metrics row's.
     let dir = tmp.path().join("cilo");
@@ -92,6 +100,14 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         &["iterations=2", "pi.targets=\"uniform-random\""],
     );
     assert!(broken < 0.5, "the broken variant's P: {broken}");
+    // ... and its states are farther from the expert's than those of the policy that learned.
+    let b = evaluate(&tmp.path().join("broken"), "best", 20, 2).unwrap();
+    assert!(
+        b.state_distance.mean > e.state_distance.mean,
+        "distance from the expert's states: broken {:?}, learned {:?}",
+        b.state_distance,
+        e.state_distance
+    );
 }
 
 /// A small, fast configuration of the full loop (D included).
@@ -263,6 +279,34 @@ fn recovery_labels_train_pi_and_resume_exactly() {
     assert_eq!(with.m_val_error, without.m_val_error);
     assert_eq!(with.m_expert_error, without.m_expert_error);
     assert_ne!(with.pi_loss, without.pi_loss);
+}
+
+#[test]
+fn own_state_labels_start_at_the_second_iteration_count_their_rollouts_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.recovery.own_states = 60;
+    resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    let two_rows = |name: &str, cfg: Config| {
+        let (expert, random) = data();
+        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run_for(2, |row| rows.push(row.clone())).unwrap();
+        rows
+    };
+    let with = two_rows("with", cfg.clone());
+    cfg.recovery.own_states = 0;
+    let without = two_rows("without", cfg);
+    // Iteration 0 has no trained pi to roll out: it is the run without them, exactly.
+    assert_eq!(with[0].pi_loss, without[0].pi_loss);
+    assert_eq!(with[0].env_steps, without[0].env_steps);
+    // Iteration 1: M is the same, pi learns more, and the extra rollout's steps (6 episodes of
+    // at least one step) count in env_steps.
+    assert_eq!(with[1].m_val_error, without[1].m_val_error);
+    assert_ne!(with[1].pi_loss, without[1].pi_loss);
+    let extra =
+        (with[1].env_steps - with[0].env_steps) - (without[1].env_steps - without[0].env_steps);
+    assert!(extra >= 6, "the own-state rollout added {extra} steps");
 }
 
 #[test]

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::own_states;
 use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::steps::{mean_std, performance};
@@ -56,6 +57,43 @@ pub struct Evaluation {
     /// How pi's weights were stored for the rollouts: `f32` (as trained), `f16` or `bf16` (the
     /// low-latency predictor of `nn::latency`).
     pub precision: String,
+    /// How far pi's states are from the expert's: each visited state's distance to the nearest
+    /// expert state, in the run's normalised units (root mean square per dimension).
+    pub state_distance: DistanceSummary,
+    /// The same of each expert state to the nearest state of the expert's other episodes: how
+    /// far apart the expert's own episodes are (`None` with a single episode).
+    pub expert_state_distance: Option<DistanceSummary>,
+}
+
+/// Mean and quantiles of distances to the expert's states ([`own_states::nearest_distances`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DistanceSummary {
+    /// Mean.
+    pub mean: f64,
+    /// Median.
+    pub median: f64,
+    /// 90% quantile.
+    pub p90: f64,
+}
+
+impl DistanceSummary {
+    /// The summary of `v` (zeros when empty).
+    fn of(mut v: Vec<f64>) -> Self {
+        if v.is_empty() {
+            return DistanceSummary {
+                mean: 0.0,
+                median: 0.0,
+                p90: 0.0,
+            };
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        DistanceSummary {
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+            median: at(0.5),
+            p90: at(0.9),
+        }
+    }
 }
 
 /// One reward term over the evaluation's episodes.
@@ -200,6 +238,7 @@ pub fn evaluate_at(
             .collect::<Vec<_>>(),
         a,
     );
+    let (state_distance, expert_state_distance) = state_distances(&eps, &expert, &norm);
     let len_mean = eps.iter().map(|e| e.len as f64).sum::<f64>() / eps.len().max(1) as f64;
     let terminated = eps.iter().filter(|e| e.terminated).count();
     let in_order: Vec<f64> = eps.iter().map(|e| e.ret).collect();
@@ -238,7 +277,34 @@ pub fn evaluate_at(
             Some(p) => p.name(),
         }
         .to_string(),
+        state_distance,
+        expert_state_distance,
     })
+}
+
+/// [`Evaluation::state_distance`] and [`Evaluation::expert_state_distance`].
+fn state_distances(
+    eps: &[super::rollout::Episode],
+    expert: &crate::data::Dataset,
+    norm: &Normaliser,
+) -> (DistanceSummary, Option<DistanceSummary>) {
+    let d = expert.obs_dim;
+    let rows = norm.apply_f64(&expert.states);
+    let visited: Vec<f32> = eps.iter().flat_map(|e| norm.apply_f64(&e.states)).collect();
+    let pi = DistanceSummary::of(own_states::nearest_distances(&visited, &rows, d, None));
+    let mut episode_of = Vec::with_capacity(expert.len());
+    for (k, range) in expert.episodes().enumerate() {
+        episode_of.extend(range.map(|_| k));
+    }
+    let own = (expert.n_episodes() > 1).then(|| {
+        DistanceSummary::of(own_states::nearest_distances(
+            &rows,
+            &rows,
+            d,
+            Some((&episode_of, &episode_of)),
+        ))
+    });
+    (pi, own)
 }
 
 /// P of each of `episodes` deterministic episodes of `pi` on `venv` (reset with `seed`), in

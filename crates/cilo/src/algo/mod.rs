@@ -6,6 +6,7 @@ pub mod cilo;
 pub mod eval;
 pub mod expert_starts;
 pub mod labels;
+pub mod own_states;
 pub mod rollout;
 pub mod state;
 pub mod steps;

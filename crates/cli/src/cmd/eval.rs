@@ -99,6 +99,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             per_dim(&e.action_rms),
             per_dim(&e.expert_action_rms)
         );
+        let dist = |s: &cilo::algo::eval::DistanceSummary| {
+            format!(
+                "mean {:.3}, median {:.3}, 90% {:.3}",
+                s.mean, s.median, s.p90
+            )
+        };
+        println!(
+            "  distance to the nearest expert state (state std, RMS per dimension): pi's states {}{}",
+            dist(&e.state_distance),
+            e.expert_state_distance
+                .as_ref()
+                .map(|s| format!("; the expert's, to its other episodes, {}", dist(s)))
+                .unwrap_or_default()
+        );
         println!(
             "  references: expert return {:.2}, random return {:.2}",
             e.references.expert, e.references.random
