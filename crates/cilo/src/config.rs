@@ -313,22 +313,6 @@ pub struct RecoveryConfig {
     /// box's half-width; the action is then clipped to the box.
     #[serde(default = "default_replay_noise")]
     pub noise: f64,
-    /// States of pi's own rollouts per iteration (0, the default: none). From the second
-    /// iteration on, the acting pi is rolled out for `rollout_episodes` fresh episodes, this many
-    /// of their states are drawn, and pi also trains at each towards M's label of (the state, the
-    /// expert's next state after the expert state nearest to it): the way back from where pi
-    /// really goes. Needs no simulator that can be set to a state.
-    #[serde(default)]
-    pub own_states: usize,
-    /// Only own states at most this far from their nearest expert state (root mean square per
-    /// dimension, in state standard deviations) are drawn; 0 (the default): any.
-    #[serde(default)]
-    pub own_max_distance: f64,
-    /// How much of an own state's offset from its nearest expert state `s_j` the target
-    /// removes: the target is `s_{j+1} + (1 - own_pull) (s - s_j)`. 1 (the default): the
-    /// expert's next state itself; 0: the expert's step from `s_j`, taken from where pi is.
-    #[serde(default = "default_own_pull")]
-    pub own_pull: f64,
 }
 
 impl Default for RecoveryConfig {
@@ -337,15 +321,8 @@ impl Default for RecoveryConfig {
             transitions: 0,
             horizon: default_recovery_horizon(),
             noise: default_replay_noise(),
-            own_states: 0,
-            own_max_distance: 0.0,
-            own_pull: default_own_pull(),
         }
     }
-}
-
-fn default_own_pull() -> f64 {
-    1.0
 }
 
 fn default_recovery_horizon() -> usize {
@@ -604,13 +581,6 @@ impl Config {
             ("pi.average", self.pi.average, 0.0, 0.999),
             ("expert_replay.noise", self.expert_replay.noise, 0.0, 10.0),
             ("recovery.noise", self.recovery.noise, 0.0, 10.0),
-            (
-                "recovery.own_max_distance",
-                self.recovery.own_max_distance,
-                0.0,
-                1e6,
-            ),
-            ("recovery.own_pull", self.recovery.own_pull, 0.0, 1.0),
             (
                 "random_pool.from_expert_action_scale",
                 self.random_pool.from_expert_action_scale,

@@ -282,34 +282,6 @@ fn recovery_labels_train_pi_and_resume_exactly() {
 }
 
 #[test]
-fn own_state_labels_start_at_the_second_iteration_count_their_rollouts_and_resume_exactly() {
-    let tmp = tempfile::tempdir().unwrap();
-    let mut cfg = small_config(4);
-    cfg.recovery.own_states = 60;
-    resumes_exactly(tmp.path(), cfg.clone(), &[]);
-    let two_rows = |name: &str, cfg: Config| {
-        let (expert, random) = data();
-        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run_for(2, |row| rows.push(row.clone())).unwrap();
-        rows
-    };
-    let with = two_rows("with", cfg.clone());
-    cfg.recovery.own_states = 0;
-    let without = two_rows("without", cfg);
-    // Iteration 0 has no trained pi to roll out: it is the run without them, exactly.
-    assert_eq!(with[0].pi_loss, without[0].pi_loss);
-    assert_eq!(with[0].env_steps, without[0].env_steps);
-    // Iteration 1: M is the same, pi learns more, and the extra rollout's steps (6 episodes of
-    // at least one step) count in env_steps.
-    assert_eq!(with[1].m_val_error, without[1].m_val_error);
-    assert_ne!(with[1].pi_loss, without[1].pi_loss);
-    let extra =
-        (with[1].env_steps - with[0].env_steps) - (without[1].env_steps - without[0].env_steps);
-    assert!(extra >= 6, "the own-state rollout added {extra} steps");
-}
-
-#[test]
 fn refined_labels_are_closer_to_the_expert_s_actions_and_resume_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let mut cfg = small_config(4);

@@ -4,9 +4,9 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::own_states;
 use super::rollout::{rollout, RolloutError};
 use super::state;
+use super::state_distance;
 use super::steps::{mean_std, performance};
 use super::trainer::{build_policy, files, open_run, References};
 use super::transitions::Normaliser;
@@ -65,7 +65,7 @@ pub struct Evaluation {
     pub expert_state_distance: Option<DistanceSummary>,
 }
 
-/// Mean and quantiles of distances to the expert's states ([`own_states::nearest_distances`]).
+/// Mean and quantiles of distances to the expert's states ([`state_distance::nearest_distances`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DistanceSummary {
     /// Mean.
@@ -291,13 +291,13 @@ fn state_distances(
     let d = expert.obs_dim;
     let rows = norm.apply_f64(&expert.states);
     let visited: Vec<f32> = eps.iter().flat_map(|e| norm.apply_f64(&e.states)).collect();
-    let pi = DistanceSummary::of(own_states::nearest_distances(&visited, &rows, d, None));
+    let pi = DistanceSummary::of(state_distance::nearest_distances(&visited, &rows, d, None));
     let mut episode_of = Vec::with_capacity(expert.len());
     for (k, range) in expert.episodes().enumerate() {
         episode_of.extend(range.map(|_| k));
     }
     let own = (expert.n_episodes() > 1).then(|| {
-        DistanceSummary::of(own_states::nearest_distances(
+        DistanceSummary::of(state_distance::nearest_distances(
             &rows,
             &rows,
             d,
