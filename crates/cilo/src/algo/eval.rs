@@ -58,7 +58,9 @@ pub struct Evaluation {
     /// low-latency predictor of `nn::latency`).
     pub precision: String,
     /// How far pi's states are from the expert's: each visited state's distance to the nearest
-    /// expert state, in the run's normalised units (root mean square per dimension).
+    /// expert state, as a root mean square per dimension in the run's normalised units (the
+    /// standard deviations of the random pool's and the expert's states; raw units where
+    /// `normalise_states` is off).
     pub state_distance: DistanceSummary,
     /// The same of each expert state to the nearest state of the expert's other episodes: how
     /// far apart the expert's own episodes are (`None` with a single episode).

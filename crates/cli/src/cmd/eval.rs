@@ -106,7 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             )
         };
         println!(
-            "  distance to the nearest expert state (state std, RMS per dimension): pi's states {}{}",
+            "  distance to the nearest expert state (RMS per dimension, in the run's normalised units): pi's states {}{}",
             dist(&e.state_distance),
             e.expert_state_distance
                 .as_ref()
