@@ -89,13 +89,18 @@ impl DistanceSummary {
             };
         }
         v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
         DistanceSummary {
             mean: v.iter().sum::<f64>() / v.len() as f64,
-            median: at(0.5),
-            p90: at(0.9),
+            median: quantile(&v, 0.5),
+            p90: quantile(&v, 0.9),
         }
     }
+}
+
+/// The `q` quantile (0 to 1) of `sorted` (ascending, not empty): its entry nearest to rank
+/// `q (n - 1)`.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 /// One reward term over the evaluation's episodes.

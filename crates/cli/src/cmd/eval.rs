@@ -76,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut sorted = e.returns.clone();
         sorted.sort_by(f64::total_cmp);
         if !sorted.is_empty() {
-            let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+            let at = |q: f64| cilo::algo::eval::quantile(&sorted, q);
             println!(
                 "  returns: min {:.1}, 10% {:.1}, median {:.1}, 90% {:.1}, max {:.1}",
                 at(0.0),
