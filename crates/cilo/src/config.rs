@@ -351,58 +351,6 @@ pub struct RefineConfig {
     pub effort: f64,
 }
 
-/// An option beyond the paper: tracking labels for pi at the states its own rollouts reach
-/// (`crate::algo::tracking`). From the second iteration on, the acting pi is rolled out for
-/// `rollout_episodes` fresh episodes, `transitions` of their states are drawn, and at each pi
-/// also learns the first action of a plan of `horizon` actions, searched through the simulator
-/// from the drawn state along the expert's path after the expert state nearest to it. It needs a
-/// simulator that can be set to a state, and reads no expert action.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrackingConfig {
-    /// States drawn per iteration; 0 (the default) turns it off.
-    #[serde(default)]
-    pub transitions: usize,
-    /// Actions per plan, and expert states it follows (default 3).
-    #[serde(default = "default_tracking_horizon")]
-    pub horizon: usize,
-    /// Gauss-Newton steps per plan (default 2; each costs `horizon x (horizon x |a| + 1)`
-    /// simulator steps, plus `horizon` or more to check it).
-    #[serde(default = "default_tracking_iterations")]
-    pub iterations: usize,
-    /// Weight w of the effort term `w |plan|^2` (default 1e-3), as `refine.effort`.
-    #[serde(default = "default_tracking_effort")]
-    pub effort: f64,
-    /// Only drawn states at most this far from their nearest expert state (root mean square per
-    /// dimension, in state standard deviations) get a label; 0 (the default): any.
-    #[serde(default)]
-    pub max_distance: f64,
-}
-
-impl Default for TrackingConfig {
-    fn default() -> Self {
-        TrackingConfig {
-            transitions: 0,
-            horizon: default_tracking_horizon(),
-            iterations: default_tracking_iterations(),
-            effort: default_tracking_effort(),
-            max_distance: 0.0,
-        }
-    }
-}
-
-fn default_tracking_horizon() -> usize {
-    3
-}
-
-fn default_tracking_iterations() -> usize {
-    2
-}
-
-fn default_tracking_effort() -> f64 {
-    1e-3
-}
-
 /// A fully resolved configuration of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -450,9 +398,6 @@ pub struct Config {
     /// M's labels refined through the simulator (off by default).
     #[serde(default)]
     pub refine: RefineConfig,
-    /// Tracking labels at pi's own states (off by default).
-    #[serde(default)]
-    pub tracking: TrackingConfig,
 }
 
 impl Config {
@@ -649,19 +594,6 @@ impl Config {
         }
         if self.recovery.horizon == 0 {
             return fail("recovery.horizon must be at least 1".into());
-        }
-        if self.tracking.horizon == 0 {
-            return fail("tracking.horizon must be at least 1".into());
-        }
-        for (name, v) in [
-            ("tracking.effort", self.tracking.effort),
-            ("tracking.max_distance", self.tracking.max_distance),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return fail(format!(
-                    "{name} must be 0 (off) or a positive number, got {v}"
-                ));
-            }
         }
         if !(self.refine.effort.is_finite() && self.refine.effort >= 0.0) {
             return fail(format!(

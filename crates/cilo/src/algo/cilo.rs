@@ -12,9 +12,7 @@
 //! With `expert_replay` (an option beyond the paper), every method but `bc` also grows I_s with
 //! M's labels replayed from the expert's states; with `recovery`, pi of every method but `bc`
 //! also learns M's way back to the expert's path from states a few noisy steps off it; with
-//! `refine`, M's labels are refined through the simulator before pi learns them; with
-//! `tracking`, pi of every method but `bc` also learns, at states of its own rollouts, the first
-//! action of a plan searched through the simulator back along the expert's path.
+//! `refine`, M's labels are refined through the simulator before pi learns them.
 
 use std::time::Instant;
 
@@ -32,7 +30,6 @@ const RNG_D: u64 = 3;
 const RNG_DROPOUT: u64 = 4;
 const RNG_REPLAY: u64 = 5;
 const RNG_RECOVERY: u64 = 7;
-const RNG_TRACKING: u64 = 8;
 /// The fresh episodes that check a new best checkpoint (`selection_episodes`, in the trainer).
 pub(super) const RNG_SELECTION: u64 = 6;
 
@@ -115,7 +112,7 @@ impl Trainer {
         // An option beyond the paper: pi also learns, at states M's noisy labels walk to off the
         // expert's path, the action M says leads back to the expert's next state.
         let mut recovery_steps = 0;
-        let mut recovery = match self.nets.m.as_mut() {
+        let recovery = match self.nets.m.as_mut() {
             Some(m) if cfg.recovery.transitions > 0 => {
                 let (pairs, steps_taken) = super::expert_starts::recovery_pairs(
                     &cfg.env,
@@ -145,41 +142,6 @@ impl Trainer {
             }
             _ => None,
         };
-        // An option beyond the paper: pi also learns, at states of its own fresh rollouts, the
-        // first action of a plan through the simulator along the expert's path from there.
-        let mut tracking_steps = 0;
-        if method != Method::Bc && cfg.tracking.transitions > 0 && it > 0 {
-            let norm = &self.norm;
-            let pi = self.nets.acting_policy();
-            let own = rollout(
-                &mut self.venv,
-                cfg.rollout_episodes,
-                rng_seed(seed, it, RNG_TRACKING),
-                |obs, _rows| {
-                    let x = norm.apply_f64(obs);
-                    let out = pi
-                        .predict(&x)
-                        .map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))?;
-                    Ok(out.iter().map(|&v| f64::from(v)).collect())
-                },
-                None,
-            )?;
-            self.nets.acting_policy().release_buffers();
-            let made = super::tracking::tracking_labels(
-                &cfg.env,
-                &own,
-                &self.expert,
-                &labels,
-                &self.norm,
-                &cfg.tracking,
-                &mut rng_for(seed, it, RNG_TRACKING),
-            )?;
-            tracking_steps = made.steps + own.iter().map(|e| e.len as u64).sum::<u64>();
-            let (states, targets) =
-                recovery.get_or_insert_with(|| (self.expert.states.clone(), labels.clone()));
-            states.extend_from_slice(&made.states);
-            targets.extend_from_slice(&made.labels);
-        }
         let (pi_states, pi_labels) = match &recovery {
             Some((states, targets)) => (&states[..], &targets[..]),
             None => (&self.expert.states[..], &labels[..]),
@@ -239,7 +201,6 @@ impl Trainer {
         (row.p_mean, row.p_std) = mean_std(&ps);
         row.env_steps = self.progress.env_steps
             + recovery_steps
-            + tracking_steps
             + refine_steps
             + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();

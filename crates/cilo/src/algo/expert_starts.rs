@@ -23,8 +23,8 @@ use super::TrainError;
 use crate::data::Dataset;
 
 /// An environment that can be put in any of the expert's states.
-pub(super) struct StateSetter {
-    pub(super) env: Box<dyn envs::Env>,
+struct StateSetter {
+    env: Box<dyn envs::Env>,
     /// Leading qpos coordinates the observation leaves out (x, and y for Swimmer and Ant).
     skipped: usize,
     qpos: Vec<f64>,
@@ -47,7 +47,7 @@ impl StateSetter {
 
     /// As [`StateSetter::try_new`], with an error naming `option` (the setting that asked for
     /// it) where the observation is not the state.
-    pub(super) fn new(spec: &str, obs_dim: usize, option: &str) -> Result<StateSetter, TrainError> {
+    fn new(spec: &str, obs_dim: usize, option: &str) -> Result<StateSetter, TrainError> {
         Self::try_new(spec, obs_dim)?.ok_or_else(|| {
             TrainError::Corrupt(format!(
                 "{option}: {spec}'s observation is not its (qpos, qvel) state with {obs_dim} \
@@ -58,7 +58,7 @@ impl StateSetter {
 
     /// Sets the simulator to the observed state `s` and returns the observation there. The
     /// skipped coordinates do not enter the dynamics, so they are set to 0.
-    pub(super) fn set(&mut self, s: &[f64]) -> Result<Vec<f64>, TrainError> {
+    fn set(&mut self, s: &[f64]) -> Result<Vec<f64>, TrainError> {
         let nq = self.qpos.len();
         let k = self.skipped;
         self.qpos[k..].copy_from_slice(&s[..nq - k]);
@@ -74,7 +74,7 @@ impl StateSetter {
     }
 
     /// The action box.
-    pub(super) fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
         let space = self.env.action_space();
         (space.low.clone(), space.high.clone())
     }
@@ -228,8 +228,16 @@ pub fn recovery_pairs(
     let mut sim = StateSetter::new(spec, d, "recovery")?;
     let (low, high) = sim.bounds();
     let mut out = Transitions::new(d, a);
-    let ahead = successors(expert);
-    let starts: Vec<usize> = (0..expert.len()).filter(|&i| ahead[i] >= horizon).collect();
+    // ahead[i]: how many transitions follow i in the same episode (its next state is the next
+    // transition's state).
+    let n = expert.len();
+    let mut ahead = vec![0usize; n];
+    for i in (0..n.saturating_sub(1)).rev() {
+        if expert.next_states[i * d..(i + 1) * d] == expert.states[(i + 1) * d..(i + 2) * d] {
+            ahead[i] = ahead[i + 1] + 1;
+        }
+    }
+    let starts: Vec<usize> = (0..n).filter(|&i| ahead[i] >= horizon).collect();
     let mut steps = 0u64;
     if starts.is_empty() {
         return Ok((out, steps));
@@ -272,19 +280,6 @@ pub fn recovery_pairs(
         out.push(&state, &action, &target);
     }
     Ok((out, steps))
-}
-
-/// For each transition of `expert`, how many transitions follow it in the same episode (a
-/// transition follows when its state is the previous one's next state).
-pub(super) fn successors(expert: &Transitions) -> Vec<usize> {
-    let (n, d) = (expert.len(), expert.obs_dim);
-    let mut ahead = vec![0usize; n];
-    for i in (0..n.saturating_sub(1)).rev() {
-        if expert.next_states[i * d..(i + 1) * d] == expert.states[(i + 1) * d..(i + 2) * d] {
-            ahead[i] = ahead[i + 1] + 1;
-        }
-    }
-    ahead
 }
 
 /// Labels per rayon task in [`refine_labels`] (each task builds its own simulator).
@@ -432,12 +427,7 @@ fn refine_one(
 /// `-(J^T J + (lambda + effort) I)^{-1} (J^T r + effort act)`, for a row-major `(rows, a)`
 /// Jacobian, with `lambda` a millionth of the mean diagonal (so without effort a direction the
 /// state does not depend on moves nothing); `None` if the system is singular anyway.
-pub(super) fn gauss_newton_step(
-    jac: &[f64],
-    r: &[f64],
-    act: &[f64],
-    effort: f64,
-) -> Option<Vec<f64>> {
+fn gauss_newton_step(jac: &[f64], r: &[f64], act: &[f64], effort: f64) -> Option<Vec<f64>> {
     let (rows, a) = (r.len(), act.len());
     let mut m = vec![0.0; a * a];
     let mut g = vec![0.0; a];

@@ -10,7 +10,6 @@ pub mod rollout;
 pub mod state;
 pub mod state_distance;
 pub mod steps;
-pub mod tracking;
 pub mod trainer;
 pub mod transitions;
 
