@@ -217,12 +217,6 @@ pub struct PolicyConfig {
     /// paper): `lr` throughout.
     #[serde(default)]
     pub lr_final: f64,
-    /// An option beyond the paper: the standard deviation, in the run's normalised units, of
-    /// Gaussian noise added to pi's input states in training (a fresh draw for every repeated
-    /// row; the labels stay), so that pi learns to act the same near the states it is taught at.
-    /// 0 (the default, the paper): none.
-    #[serde(default)]
-    pub state_noise: f64,
 }
 
 /// Settings of the discriminator.
@@ -605,12 +599,6 @@ impl Config {
             return fail(format!(
                 "refine.effort must be 0 (off) or a positive number, got {}",
                 self.refine.effort
-            ));
-        }
-        if !(self.pi.state_noise.is_finite() && self.pi.state_noise >= 0.0) {
-            return fail(format!(
-                "pi.state_noise must be 0 (off) or a positive number, got {}",
-                self.pi.state_noise
             ));
         }
         if !(self.pi.lr_final.is_finite() && self.pi.lr_final >= 0.0) {

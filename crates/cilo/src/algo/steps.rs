@@ -1,7 +1,6 @@
 //! The pieces of one iteration, each a function that `cilo.rs` calls in order.
 
 use rand::Rng;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
@@ -143,15 +142,11 @@ pub fn train_policy(
             }
         }
     }
-    // An option beyond the paper: Gaussian noise on pi's inputs, drawn per row of the pass from
-    // a stream of its own (the pass's permutation then follows one more draw).
-    let state_noise = (cfg.pi.state_noise > 0.0).then(|| (cfg.pi.state_noise as f32, rng.random()));
     let source = RepeatedRows {
         x: &x_once,
         width: x_once.len() / (labels.len() / a).max(1),
         y: &y,
         a,
-        state_noise,
     };
     pi.train_epoch_from(&source, cfg.pi.batch, rng)
 }
@@ -168,15 +163,12 @@ pub fn policy_lr(pi: &PolicyConfig, it: usize, iterations: usize) -> f64 {
 }
 
 /// pi's training rows: the expert's states repeated (row `r` is state `r mod n`) with one
-/// target per repetition, and with `state_noise = (std, seed)` each row's input moved by
-/// `Normal(0, std)` per entry, from stream `r` of a ChaCha8 generator seeded with `seed` (so a
-/// row's noise does not depend on the batch it falls in).
+/// target per repetition.
 struct RepeatedRows<'a> {
     x: &'a [f32],
     width: usize,
     y: &'a [f32],
     a: usize,
-    state_noise: Option<(f32, u64)>,
 }
 
 impl BatchSource<f32> for RepeatedRows<'_> {
@@ -192,18 +184,7 @@ impl BatchSource<f32> for RepeatedRows<'_> {
         let n = self.x.len() / self.width;
         for &r in rows {
             let i = r % n;
-            let row = &self.x[i * self.width..(i + 1) * self.width];
-            match self.state_noise {
-                Some((std, seed)) => {
-                    let mut noise = ChaCha8Rng::seed_from_u64(seed);
-                    noise.set_stream(r as u64);
-                    x.extend(
-                        row.iter()
-                            .map(|&v| v + std * noise.sample::<f32, _>(StandardNormal)),
-                    );
-                }
-                None => x.extend_from_slice(row),
-            }
+            x.extend_from_slice(&self.x[i * self.width..(i + 1) * self.width]);
             y.extend_from_slice(&self.y[r * self.a..(r + 1) * self.a]);
         }
     }
@@ -399,58 +380,6 @@ mod tests {
             t.push(&[i as f64], &[i as f64], &[i as f64 + 0.5]);
         }
         t
-    }
-
-    #[test]
-    fn state_noise_moves_each_row_by_its_own_draw_whatever_its_batch() {
-        // Two states of three dimensions, repeated twice: rows 0..4.
-        let x = [0.0f32, 1.0, 2.0, 10.0, 11.0, 12.0];
-        let y = [0.5f32, 0.6, 0.7, 0.8];
-        let source = |state_noise| RepeatedRows {
-            x: &x,
-            width: 3,
-            y: &y,
-            a: 1,
-            state_noise,
-        };
-        let gather = |s: &RepeatedRows, rows: &[usize]| {
-            let (mut bx, mut by) = (Vec::new(), Vec::new());
-            s.gather(rows, &mut bx, &mut by, &mut Vec::new());
-            (bx, by)
-        };
-        // Off: the states themselves.
-        let (clean, targets) = gather(&source(None), &[0, 1, 2, 3]);
-        assert_eq!(clean, [&x[..], &x[..]].concat());
-        assert_eq!(targets, y);
-        // On: every entry moves, the labels stay, and a row's draw is the same alone or in
-        // another batch, but differs between two repetitions of one state.
-        let noisy = source(Some((0.1, 42)));
-        let (all, targets) = gather(&noisy, &[0, 1, 2, 3]);
-        assert_eq!(targets, y);
-        assert!(all
-            .iter()
-            .zip(&clean)
-            .all(|(a, c)| a != c && (a - c).abs() < 0.6));
-        assert_eq!(gather(&noisy, &[2]).0, all[6..9]);
-        assert_eq!(
-            gather(&noisy, &[3, 0]).0,
-            [&all[9..12], &all[0..3]].concat()
-        );
-        assert_ne!(all[0..3], all[6..9]);
-        // Over many rows the moves have the asked-for spread.
-        let wide: Vec<f32> = (0..3000).flat_map(|_| [0.0f32, 0.0, 0.0]).collect();
-        let ys = vec![0.0f32; 3000];
-        let many = RepeatedRows {
-            x: &wide,
-            width: 3,
-            y: &ys,
-            a: 1,
-            state_noise: Some((0.1, 7)),
-        };
-        let rows: Vec<usize> = (0..3000).collect();
-        let (moved, _) = gather(&many, &rows);
-        let var = moved.iter().map(|v| f64::from(v * v)).sum::<f64>() / moved.len() as f64;
-        assert!((var.sqrt() - 0.1).abs() < 0.005, "std {}", var.sqrt());
     }
 
     #[test]
