@@ -2,23 +2,35 @@
 //! `top[j][w] += sum_t h[t][j] q[t][w]`.
 //!
 //! A small GEMM with a tall, thin shape (`d` is 4..111, `d^{k-1}` is up to ~10^4, the chunk has
-//! up to 256 rows). For each block of one register of `w` values and up to [`JB`] values of
-//! `j`, the block of `top` stays in registers while all rows `t` of the chunk are added, each
-//! row costing one load of `q` and one broadcast load of `h` per fused multiply-add. Both widths
-//! add each output's rows in the same order (a fused multiply-add chain from the stored value),
-//! so they give the same bits.
+//! up to 256 rows). For each block of up to [`JB512`] values of `j` and up to [`WB512`]
+//! registers of `w` values (AVX2: [`JB256`] and [`WB256`]), the block of `top` stays in
+//! registers while all rows `t` of the chunk are added. A row costs `W` loads of `q` and `J`
+//! broadcasts of `h` for `J * W` fused multiply-adds, so the loop is bound by the multiply-adds,
+//! not the loads (a block one register wide would cost a load per multiply-add). Both
+//! widths and every block shape add each output's rows in the same order (a fused
+//! multiply-add chain from the stored value), so they give the same bits.
 
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
-/// Most columns `j` whose accumulators are kept in registers at once.
-pub(crate) const JB: usize = 12;
+/// Most columns `j` (AVX-512) whose accumulators are kept in registers at once.
+pub(crate) const JB512: usize = 6;
+/// Most vectors of `w` values (AVX-512) whose accumulators are kept in registers at once:
+/// `JB512 * WB512 = 24` accumulators, 4 loads of `q` and 6 broadcasts of `h` per row.
+pub(crate) const WB512: usize = 4;
+/// The same for AVX2 (16 registers): 12 accumulators, 2 loads and 6 broadcasts per row.
+pub(crate) const JB256: usize = 6;
+/// See [`JB256`].
+pub(crate) const WB256: usize = 2;
 
 macro_rules! top_update {
-    ($feature:literal, $name:ident, $block:ident, $t:ty, $lanes:literal, $vec:ty, $mask:ty,
-     $mask_of:ident, $zero:ident, $load:ident, $store:ident, $fma:ident, $set1:ident) => {
-        /// One block: columns `j0..j0 + J`, `w` values `w0..w0 + lanes` of which the lanes in
-        /// `mask` are read and written (masked-off lanes touch no memory).
+    ($feature:literal, $name:ident, $block:ident, $t:ty, $lanes:literal, $jb:expr, $wb:expr,
+     $vec:ty, $mask:ty, $mask_of:ident, $zero:ident, $load:ident, $store:ident, $fma:ident,
+     $set1:ident) => {
+        /// One block: columns `j0..j0 + J` and `W` vectors of `w` values from `w0`, all lanes
+        /// read and written except in the last vector, whose lanes are those in `last`
+        /// (masked-off lanes touch no memory). Each output adds its rows `t` in order, one
+        /// fused multiply-add each from the stored value, whatever `J` and `W` are.
         ///
         /// # Safety
         /// The CPU has `$feature`; all unmasked indices in bounds (checked by the caller).
@@ -26,7 +38,7 @@ macro_rules! top_update {
         #[target_feature(enable = $feature)]
         #[inline]
         #[allow(clippy::too_many_arguments)]
-        unsafe fn $block<const J: usize>(
+        unsafe fn $block<const J: usize, const W: usize>(
             top: *mut $t,
             m: usize,
             q: *const $t,
@@ -36,25 +48,40 @@ macro_rules! top_update {
             rows: usize,
             j0: usize,
             w0: usize,
-            mask: $mask,
+            last: $mask,
         ) {
+            const L: usize = $lanes;
+            let full: $mask = $mask_of(L);
+            let mut masks = [full; W];
+            masks[W - 1] = last;
             // SAFETY: the caller checked every index of an unmasked lane: `(j0 + J - 1) * m +
-            // w0 + lane < top len`, `(rows - 1) * qs + w0 + lane < q len`, `(rows - 1) * d +
-            // j0 + J <= h len`; masked loads and stores do not access masked-off lanes.
+            // w0 + W * L <= top len` but for the masked-off lanes of the last vector, the
+            // same for `(rows - 1) * qs + w0` in q, and `(rows - 1) * d + j0 + J <= h len`;
+            // masked loads and stores do not access masked-off lanes.
             unsafe {
-                let mut acc: [$vec; J] = [$zero(); J];
-                for (jj, a) in acc.iter_mut().enumerate() {
-                    *a = $load(mask, top.add((j0 + jj) * m + w0));
-                }
-                for t in 0..rows {
-                    let qv = $load(mask, q.add(t * qs + w0));
-                    let hr = h.add(t * d + j0);
-                    for (jj, a) in acc.iter_mut().enumerate() {
-                        *a = $fma($set1(*hr.add(jj)), qv, *a);
+                let mut acc: [[$vec; W]; J] = [[$zero(); W]; J];
+                for (jj, row) in acc.iter_mut().enumerate() {
+                    for (ww, a) in row.iter_mut().enumerate() {
+                        *a = $load(masks[ww], top.add((j0 + jj) * m + w0 + ww * L));
                     }
                 }
-                for (jj, a) in acc.iter().enumerate() {
-                    $store(top.add((j0 + jj) * m + w0), mask, *a);
+                for t in 0..rows {
+                    let mut qv: [$vec; W] = [$zero(); W];
+                    for (ww, v) in qv.iter_mut().enumerate() {
+                        *v = $load(masks[ww], q.add(t * qs + w0 + ww * L));
+                    }
+                    let hr = h.add(t * d + j0);
+                    for (jj, row) in acc.iter_mut().enumerate() {
+                        let b = $set1(*hr.add(jj));
+                        for (a, &v) in row.iter_mut().zip(qv.iter()) {
+                            *a = $fma(b, v, *a);
+                        }
+                    }
+                }
+                for (jj, row) in acc.iter().enumerate() {
+                    for (ww, a) in row.iter().enumerate() {
+                        $store(top.add((j0 + jj) * m + w0 + ww * L), masks[ww], *a);
+                    }
                 }
             }
         }
@@ -82,36 +109,60 @@ macro_rules! top_update {
             assert!(top.len() >= d * m && qs >= m);
             assert!(q.len() >= (rows - 1) * qs + m && h.len() >= rows * d);
             let (tp, qp, hp) = (top.as_mut_ptr(), q.as_ptr(), h.as_ptr());
+            let vectors = m.div_ceil(L);
             let mut j0 = 0;
             while j0 < d {
-                let jb = (d - j0).min(JB);
-                let mut w0 = 0;
-                while w0 < m {
-                    let lanes = (m - w0).min(L);
-                    let mask: $mask = $mask_of(lanes);
-                    // SAFETY: the unmasked lanes have `w0 + lane < m`, and `j0 + jb <= d`,
-                    // `t < rows`: in bounds by the asserts above.
+                let jb = (d - j0).min($jb);
+                let mut v0 = 0;
+                while v0 < vectors {
+                    let wb = (vectors - v0).min($wb);
+                    let w0 = v0 * L;
+                    let last: $mask = $mask_of(m - (w0 + (wb - 1) * L));
+                    // SAFETY: the unmasked lanes have `w < m` (all vectors but the last are
+                    // whole, the last holds `m - w` lanes), `j0 + jb <= d` and `t < rows`:
+                    // in bounds by the asserts above.
                     unsafe {
-                        match jb {
-                            12 => $block::<12>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            11 => $block::<11>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            10 => $block::<10>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            9 => $block::<9>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            8 => $block::<8>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            7 => $block::<7>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            6 => $block::<6>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            5 => $block::<5>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            4 => $block::<4>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            3 => $block::<3>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            2 => $block::<2>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                            _ => $block::<1>(tp, m, qp, qs, hp, d, rows, j0, w0, mask),
-                        }
+                        top_update!(@dispatch $block, jb, wb,
+                            (tp, m, qp, qs, hp, d, rows, j0, w0, last));
                     }
-                    w0 += L;
+                    v0 += wb;
                 }
                 j0 += jb;
             }
         }
+    };
+    (@dispatch $block:ident, $jb:expr, $wb:expr, $args:tt) => {
+        match ($jb, $wb) {
+            (6, 4) => top_update!(@call $block, 6, 4, $args),
+            (6, 3) => top_update!(@call $block, 6, 3, $args),
+            (6, 2) => top_update!(@call $block, 6, 2, $args),
+            (6, 1) => top_update!(@call $block, 6, 1, $args),
+            (5, 4) => top_update!(@call $block, 5, 4, $args),
+            (5, 3) => top_update!(@call $block, 5, 3, $args),
+            (5, 2) => top_update!(@call $block, 5, 2, $args),
+            (5, 1) => top_update!(@call $block, 5, 1, $args),
+            (4, 4) => top_update!(@call $block, 4, 4, $args),
+            (4, 3) => top_update!(@call $block, 4, 3, $args),
+            (4, 2) => top_update!(@call $block, 4, 2, $args),
+            (4, 1) => top_update!(@call $block, 4, 1, $args),
+            (3, 4) => top_update!(@call $block, 3, 4, $args),
+            (3, 3) => top_update!(@call $block, 3, 3, $args),
+            (3, 2) => top_update!(@call $block, 3, 2, $args),
+            (3, 1) => top_update!(@call $block, 3, 1, $args),
+            (2, 4) => top_update!(@call $block, 2, 4, $args),
+            (2, 3) => top_update!(@call $block, 2, 3, $args),
+            (2, 2) => top_update!(@call $block, 2, 2, $args),
+            (2, 1) => top_update!(@call $block, 2, 1, $args),
+            (1, 4) => top_update!(@call $block, 1, 4, $args),
+            (1, 3) => top_update!(@call $block, 1, 3, $args),
+            (1, 2) => top_update!(@call $block, 1, 2, $args),
+            _ => top_update!(@call $block, 1, 1, $args),
+        }
+    };
+    (@call $block:ident, $j:literal, $w:literal,
+     ($tp:expr, $m:expr, $qp:expr, $qs:expr, $hp:expr, $d:expr, $rows:expr, $j0:expr,
+      $w0:expr, $last:expr)) => {
+        $block::<$j, $w>($tp, $m, $qp, $qs, $hp, $d, $rows, $j0, $w0, $last)
     };
 }
 
@@ -189,6 +240,8 @@ top_update!(
     block_f64,
     f64,
     8,
+    JB512,
+    WB512,
     __m512d,
     __mmask8,
     mask8,
@@ -204,6 +257,8 @@ top_update!(
     block_f32,
     f32,
     16,
+    JB512,
+    WB512,
     __m512,
     __mmask16,
     mask16,
@@ -219,6 +274,8 @@ top_update!(
     block_avx2_f64,
     f64,
     4,
+    JB256,
+    WB256,
     __m256d,
     __m256i,
     ymm_mask_pd,
@@ -234,6 +291,8 @@ top_update!(
     block_avx2_f32,
     f32,
     8,
+    JB256,
+    WB256,
     __m256,
     __m256i,
     ymm_mask_ps,
@@ -243,3 +302,113 @@ top_update!(
     _mm256_fmadd_ps,
     _mm256_set1_ps
 );
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    /// A kernel's signature: `(top, m, q, qs, h, d, rows)`.
+    type Kernel<T> = unsafe fn(&mut [T], usize, &[T], usize, &[T], usize, usize);
+
+    /// The chain every kernel must reproduce bit for bit: for each output, its rows in order,
+    /// one fused multiply-add each.
+    #[allow(clippy::too_many_arguments)]
+    fn reference<T: Copy + std::ops::Mul<Output = T>>(
+        top: &mut [T],
+        m: usize,
+        q: &[T],
+        qs: usize,
+        h: &[T],
+        d: usize,
+        rows: usize,
+        fma: impl Fn(T, T, T) -> T,
+    ) {
+        for j in 0..d {
+            for w in 0..m {
+                let mut acc = top[j * m + w];
+                for t in 0..rows {
+                    acc = fma(h[t * d + j], q[t * qs + w], acc);
+                }
+                top[j * m + w] = acc;
+            }
+        }
+    }
+
+    /// Shapes `(d, m, rows)` that cover whole and partial blocks in both directions.
+    const SHAPES: [(usize, usize, usize); 9] = [
+        (1, 1, 1),
+        (4, 64, 256),
+        (4, 16, 3),
+        (11, 1331, 40),
+        (17, 289, 17),
+        (7, 49, 9),
+        (111, 111, 37),
+        (13, 100, 5),
+        (6, 200, 64),
+    ];
+
+    fn values(n: usize, seed: u64) -> Vec<f64> {
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((x >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn blocked_kernels_equal_the_fused_chain_bit_for_bit() {
+        let avx512 = is_x86_feature_detected!("avx512f");
+        let avx2 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+        for (i, &(d, m, rows)) in SHAPES.iter().enumerate() {
+            let qs = m.div_ceil(16) * 16;
+            let q = values(rows * qs, 3 * i as u64 + 1);
+            let h = values(rows * d, 3 * i as u64 + 2);
+            let top0 = values(d * m + 5, 3 * i as u64 + 3);
+            let mut want = top0.clone();
+            reference(&mut want, m, &q, qs, &h, d, rows, f64::mul_add);
+            let q32: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+            let h32: Vec<f32> = h.iter().map(|&x| x as f32).collect();
+            let top32: Vec<f32> = top0.iter().map(|&x| x as f32).collect();
+            let mut want32 = top32.clone();
+            reference(&mut want32, m, &q32, qs, &h32, d, rows, f32::mul_add);
+            let mut kernels64: Vec<(&str, Kernel<f64>)> = Vec::new();
+            let mut kernels32: Vec<(&str, Kernel<f32>)> = Vec::new();
+            if avx512 {
+                kernels64.push(("avx512", top_update_avx512_f64));
+                kernels32.push(("avx512", top_update_avx512_f32));
+            }
+            if avx2 {
+                kernels64.push(("avx2", top_update_avx2_f64));
+                kernels32.push(("avx2", top_update_avx2_f32));
+            }
+            for (name, kernel) in kernels64 {
+                let mut got = top0.clone();
+                // SAFETY: the feature was detected above.
+                unsafe { kernel(&mut got, m, &q, qs, &h, d, rows) };
+                assert!(
+                    got.iter()
+                        .zip(&want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{name} f64 d={d} m={m} rows={rows}"
+                );
+            }
+            for (name, kernel) in kernels32 {
+                let mut got = top32.clone();
+                // SAFETY: the feature was detected above.
+                unsafe { kernel(&mut got, m, &q32, qs, &h32, d, rows) };
+                assert!(
+                    got.iter()
+                        .zip(&want32)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{name} f32 d={d} m={m} rows={rows}"
+                );
+            }
+        }
+    }
+}
