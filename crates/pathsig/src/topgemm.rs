@@ -23,6 +23,9 @@ pub(crate) const JB256: usize = 6;
 /// See [`JB256`].
 pub(crate) const WB256: usize = 2;
 
+// The dispatch below has arms for blocks of up to 6 columns by 4 registers.
+const _: () = assert!(JB512 <= 6 && JB256 <= 6 && WB512 <= 4 && WB256 <= 4);
+
 macro_rules! top_update {
     ($feature:literal, $name:ident, $block:ident, $t:ty, $lanes:literal, $jb:expr, $wb:expr,
      $vec:ty, $mask:ty, $mask_of:ident, $zero:ident, $load:ident, $store:ident, $fma:ident,
@@ -156,7 +159,8 @@ macro_rules! top_update {
             (1, 4) => top_update!(@call $block, 1, 4, $args),
             (1, 3) => top_update!(@call $block, 1, 3, $args),
             (1, 2) => top_update!(@call $block, 1, 2, $args),
-            _ => top_update!(@call $block, 1, 1, $args),
+            (1, 1) => top_update!(@call $block, 1, 1, $args),
+            _ => unreachable!("block shapes are at most 6 x 4 (checked at compile time)"),
         }
     };
     (@call $block:ident, $j:literal, $w:literal,
@@ -335,7 +339,7 @@ mod tests {
     }
 
     /// Shapes `(d, m, rows)` that cover whole and partial blocks in both directions.
-    const SHAPES: [(usize, usize, usize); 9] = [
+    const SHAPES: [(usize, usize, usize); 11] = [
         (1, 1, 1),
         (4, 64, 256),
         (4, 16, 3),
@@ -345,6 +349,8 @@ mod tests {
         (111, 111, 37),
         (13, 100, 5),
         (6, 200, 64),
+        (8, 96, 11),
+        (2, 32, 7),
     ];
 
     fn values(n: usize, seed: u64) -> Vec<f64> {
