@@ -314,27 +314,66 @@ mod tests {
     /// A kernel's signature: `(top, m, q, qs, h, d, rows)`.
     type Kernel<T> = unsafe fn(&mut [T], usize, &[T], usize, &[T], usize, usize);
 
-    /// The chain every kernel must reproduce bit for bit: for each output, its rows in order,
-    /// one fused multiply-add each.
-    #[allow(clippy::too_many_arguments)]
-    fn reference<T: Copy + std::ops::Mul<Output = T>>(
-        top: &mut [T],
-        m: usize,
-        q: &[T],
-        qs: usize,
-        h: &[T],
-        d: usize,
-        rows: usize,
-        fma: impl Fn(T, T, T) -> T,
-    ) {
+    /// What the test needs of f32 and f64: the fused multiply-add and the bits.
+    trait Float: Copy {
+        fn fma(self, b: Self, c: Self) -> Self;
+        fn bits(self) -> u64;
+        fn from(x: f64) -> Self;
+    }
+
+    impl Float for f64 {
+        fn fma(self, b: f64, c: f64) -> f64 {
+            self.mul_add(b, c)
+        }
+        fn bits(self) -> u64 {
+            self.to_bits()
+        }
+        fn from(x: f64) -> f64 {
+            x
+        }
+    }
+
+    impl Float for f32 {
+        fn fma(self, b: f32, c: f32) -> f32 {
+            self.mul_add(b, c)
+        }
+        fn bits(self) -> u64 {
+            u64::from(self.to_bits())
+        }
+        fn from(x: f64) -> f32 {
+            x as f32
+        }
+    }
+
+    /// Runs each kernel on `top0` and checks it bit for bit against the chain every kernel must
+    /// reproduce: for each output, its rows in order, one fused multiply-add each from the
+    /// stored value.
+    fn check<T: Float>(kernels: &[(&str, Kernel<T>)], shape: (usize, usize, usize), seed: u64) {
+        let (d, m, rows) = shape;
+        let qs = m.div_ceil(16) * 16;
+        let cast = |v: Vec<f64>| v.into_iter().map(T::from).collect::<Vec<T>>();
+        let q = cast(values(rows * qs, seed));
+        let h = cast(values(rows * d, seed + 1));
+        let top0 = cast(values(d * m + 5, seed + 2));
+        let mut want = top0.clone();
         for j in 0..d {
             for w in 0..m {
-                let mut acc = top[j * m + w];
+                let mut acc = want[j * m + w];
                 for t in 0..rows {
-                    acc = fma(h[t * d + j], q[t * qs + w], acc);
+                    acc = h[t * d + j].fma(q[t * qs + w], acc);
                 }
-                top[j * m + w] = acc;
+                want[j * m + w] = acc;
             }
+        }
+        for &(name, kernel) in kernels {
+            let mut got = top0.clone();
+            // SAFETY: the caller detected the kernel's features.
+            unsafe { kernel(&mut got, m, &q, qs, &h, d, rows) };
+            assert!(
+                got.iter().zip(&want).all(|(a, b)| a.bits() == b.bits()),
+                "{name} {} bytes d={d} m={m} rows={rows}",
+                std::mem::size_of::<T>()
+            );
         }
     }
 
@@ -369,52 +408,19 @@ mod tests {
 
     #[test]
     fn blocked_kernels_equal_the_fused_chain_bit_for_bit() {
-        let avx512 = is_x86_feature_detected!("avx512f");
-        let avx2 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
-        for (i, &(d, m, rows)) in SHAPES.iter().enumerate() {
-            let qs = m.div_ceil(16) * 16;
-            let q = values(rows * qs, 3 * i as u64 + 1);
-            let h = values(rows * d, 3 * i as u64 + 2);
-            let top0 = values(d * m + 5, 3 * i as u64 + 3);
-            let mut want = top0.clone();
-            reference(&mut want, m, &q, qs, &h, d, rows, f64::mul_add);
-            let q32: Vec<f32> = q.iter().map(|&x| x as f32).collect();
-            let h32: Vec<f32> = h.iter().map(|&x| x as f32).collect();
-            let top32: Vec<f32> = top0.iter().map(|&x| x as f32).collect();
-            let mut want32 = top32.clone();
-            reference(&mut want32, m, &q32, qs, &h32, d, rows, f32::mul_add);
-            let mut kernels64: Vec<(&str, Kernel<f64>)> = Vec::new();
-            let mut kernels32: Vec<(&str, Kernel<f32>)> = Vec::new();
-            if avx512 {
-                kernels64.push(("avx512", top_update_avx512_f64));
-                kernels32.push(("avx512", top_update_avx512_f32));
-            }
-            if avx2 {
-                kernels64.push(("avx2", top_update_avx2_f64));
-                kernels32.push(("avx2", top_update_avx2_f32));
-            }
-            for (name, kernel) in kernels64 {
-                let mut got = top0.clone();
-                // SAFETY: the feature was detected above.
-                unsafe { kernel(&mut got, m, &q, qs, &h, d, rows) };
-                assert!(
-                    got.iter()
-                        .zip(&want)
-                        .all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "{name} f64 d={d} m={m} rows={rows}"
-                );
-            }
-            for (name, kernel) in kernels32 {
-                let mut got = top32.clone();
-                // SAFETY: the feature was detected above.
-                unsafe { kernel(&mut got, m, &q32, qs, &h32, d, rows) };
-                assert!(
-                    got.iter()
-                        .zip(&want32)
-                        .all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "{name} f32 d={d} m={m} rows={rows}"
-                );
-            }
+        let mut kernels64: Vec<(&str, Kernel<f64>)> = Vec::new();
+        let mut kernels32: Vec<(&str, Kernel<f32>)> = Vec::new();
+        if is_x86_feature_detected!("avx512f") {
+            kernels64.push(("avx512", top_update_avx512_f64));
+            kernels32.push(("avx512", top_update_avx512_f32));
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            kernels64.push(("avx2", top_update_avx2_f64));
+            kernels32.push(("avx2", top_update_avx2_f32));
+        }
+        for (i, &shape) in SHAPES.iter().enumerate() {
+            check(&kernels64, shape, 3 * i as u64 + 1);
+            check(&kernels32, shape, 3 * i as u64 + 1);
         }
     }
 }
