@@ -98,6 +98,19 @@ pub enum PolicyTargets {
     UniformRandom,
 }
 
+/// How pi's noisy targets meet the action box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetBounds {
+    /// Each target (label plus noise) is clipped to the box: the paper. With the mean squared
+    /// error pi then learns the clipped noise's mean, which near a bound lies inside the label.
+    #[default]
+    Clip,
+    /// Targets are left as drawn, so their mean is the label itself; the rollouts still clip
+    /// pi's actions to the box. An option beyond the paper.
+    Free,
+}
+
 /// Form of the discriminator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -217,6 +230,10 @@ pub struct PolicyConfig {
     /// paper): `lr` throughout.
     #[serde(default)]
     pub lr_final: f64,
+    /// Whether pi's targets are clipped to the action box (`clip`, the default and the
+    /// paper) or left as drawn (`free`, an option beyond the paper): see [`TargetBounds`].
+    #[serde(default)]
+    pub target_bounds: TargetBounds,
 }
 
 /// Settings of the discriminator.
@@ -430,22 +447,18 @@ impl Config {
         for item in overrides {
             apply_override(&mut table, item)?;
         }
-        let config: Config = Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Invalid {
-                source_name: format!("configuration for {task} (preset '{preset}')"),
-                message: e.message().to_string(),
-            })?;
+        let config = from_table(
+            table,
+            &format!("configuration for {task} (preset '{preset}')"),
+        )?;
         config.validate()?;
         Ok(config)
     }
 
     /// Reads a resolved configuration, as a run directory's `config.toml` holds it.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Invalid {
-            source_name: source_name.to_string(),
-            message: e.message().to_string(),
-        })?;
+        let table = parse_table(text, source_name)?;
+        let config = from_table(table, source_name)?;
         config.validate()?;
         Ok(config)
     }
@@ -489,12 +502,7 @@ impl Config {
         for item in overrides {
             apply_override(&mut table, item)?;
         }
-        let config: Config = Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Invalid {
-                source_name: format!("the overrides {}", overrides.join(" ")),
-                message: e.message().to_string(),
-            })?;
+        let config = from_table(table, &format!("the overrides {}", overrides.join(" ")))?;
         config.validate()?;
         Ok(config)
     }
@@ -743,6 +751,25 @@ fn too_deep(source: &str) -> ConfigError {
     }
 }
 
+/// A configuration from its TOML table; an error names the setting it is about (dotted, e.g.
+/// `pi.target_bounds: unknown variant ...`).
+fn from_table(table: toml::Table, source_name: &str) -> Result<Config, ConfigError> {
+    serde_path_to_error::deserialize(Value::Table(table)).map_err(
+        |e: serde_path_to_error::Error<toml::de::Error>| {
+            let path = e.path().to_string();
+            let message = e.inner().message().to_string();
+            ConfigError::Invalid {
+                source_name: source_name.to_string(),
+                message: if path.is_empty() || path == "." {
+                    message
+                } else {
+                    format!("{path}: {message}")
+                },
+            }
+        },
+    )
+}
+
 fn parse_table(text: &str, source_name: &str) -> Result<Table, ConfigError> {
     text.parse::<Table>().map_err(|e| ConfigError::Invalid {
         source_name: source_name.to_string(),
@@ -884,14 +911,15 @@ mod tests {
         );
         for task in preset_tasks("recovery").unwrap() {
             let mut overrides = vec!["selection_episodes=50".to_string()];
-            let refined = ["Hopper-v5", "Swimmer-v5", "Ant-v5"].contains(&task.as_str());
+            let refined =
+                ["Hopper-v5", "Swimmer-v5", "Ant-v5", "HalfCheetah-v5"].contains(&task.as_str());
             if refined {
                 overrides.push("refine.iterations=3".into());
             }
             if task == "Ant-v5" {
                 overrides.push("refine.effort=1e-3".into());
             }
-            let falling_rate = task == "InvertedPendulum-v5";
+            let falling_rate = ["InvertedPendulum-v5", "HalfCheetah-v5"].contains(&task.as_str());
             if falling_rate {
                 overrides.push("pi.lr_final=1e-4".into());
             }
@@ -1003,6 +1031,36 @@ mod tests {
         assert!(e.to_string().contains("pi.lr_final"), "{e}");
         let c = Config::resolve("paper", "Hopper-v5", None, &["pi.lr_final=1e-4".into()]).unwrap();
         assert_eq!(c.pi.lr_final, 1e-4);
+        // A setting of the wrong kind is named with its dotted key and what it could be.
+        let e = Config::resolve(
+            "paper",
+            "Hopper-v5",
+            None,
+            &["pi.target_bounds=\"wide\"".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("pi.target_bounds: unknown variant `wide`, expected `clip` or `free`"),
+            "{e}"
+        );
+        let e = Config::resolve("paper", "Hopper-v5", None, &["m.batch=\"big\"".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.batch: invalid type"), "{e}");
+        let c = Config::resolve(
+            "paper",
+            "Hopper-v5",
+            None,
+            &["pi.target_bounds=\"free\"".into()],
+        )
+        .unwrap();
+        assert_eq!(c.pi.target_bounds, TargetBounds::Free);
+        assert_eq!(
+            Config::from_toml(&c.to_toml(), "here").unwrap(),
+            c,
+            "written and read back"
+        );
         for bad in ["refine.effort=-0.1", "refine.effort=nan"] {
             let e = Config::resolve("paper", "Hopper-v5", None, &[bad.into()]).unwrap_err();
             assert!(e.to_string().contains("refine.effort"), "{bad}: {e}");

@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 
 use super::rollout::Episode;
 use super::transitions::{pair_inputs, Normaliser, Transitions};
-use crate::config::{AdmissionRule, Config, PolicyConfig, PolicyTargets};
+use crate::config::{AdmissionRule, Config, PolicyConfig, PolicyTargets, TargetBounds};
 use crate::nn::{BatchSource, Model, NnError};
 
 /// Rows per inference call when M sweeps a data set (bounds its buffers).
@@ -112,7 +112,7 @@ pub fn label_expert(
 
 /// Step 3: one pass of pi over the expert's states, each repeated `repeat` times, towards
 /// `labels` plus exploration noise `Normal(0, sigma)` (none when `sigma` is `None`), clipped to
-/// the action bounds. Returns the mean loss.
+/// the action bounds unless `pi.target_bounds` is `free`. Returns the mean loss.
 #[allow(clippy::too_many_arguments)]
 pub fn train_policy(
     pi: &mut Model<f32>,
@@ -126,6 +126,27 @@ pub fn train_policy(
 ) -> Result<f64, NnError> {
     let a = bounds.0.len();
     let x_once = norm.apply(expert_states);
+    let y = policy_targets(labels, sigma, bounds, cfg, rng);
+    let source = RepeatedRows {
+        x: &x_once,
+        width: x_once.len() / (labels.len() / a).max(1),
+        y: &y,
+        a,
+    };
+    pi.train_epoch_from(&source, cfg.pi.batch, rng)
+}
+
+/// pi's targets for one pass: the labels repeated `cfg.pi.repeat` times, each entry drawn from
+/// `Normal(label, sigma)` when `sigma` is given (exploration) and clipped to the bounds unless
+/// `cfg.pi.target_bounds` is `free`.
+fn policy_targets(
+    labels: &[f32],
+    sigma: Option<&[f64]>,
+    bounds: (&[f64], &[f64]),
+    cfg: &Config,
+    rng: &mut ChaCha8Rng,
+) -> Vec<f32> {
+    let a = bounds.0.len();
     let mut y = Vec::with_capacity(labels.len() * cfg.pi.repeat);
     for _ in 0..cfg.pi.repeat {
         for row in labels.chunks_exact(a) {
@@ -138,17 +159,15 @@ pub fn train_policy(
                     }
                     (PolicyTargets::Labels, None) => f64::from(row[j]),
                 };
-                y.push(target.clamp(lo, hi) as f32);
+                let target = match cfg.pi.target_bounds {
+                    TargetBounds::Clip => target.clamp(lo, hi),
+                    TargetBounds::Free => target,
+                };
+                y.push(target as f32);
             }
         }
     }
-    let source = RepeatedRows {
-        x: &x_once,
-        width: x_once.len() / (labels.len() / a).max(1),
-        y: &y,
-        a,
-    };
-    pi.train_epoch_from(&source, cfg.pi.batch, rng)
+    y
 }
 
 /// pi's Adam learning rate at iteration `it` of `iterations`: `lr` throughout, or with
@@ -405,6 +424,56 @@ mod tests {
             1e-3,
             "a one-iteration run keeps lr"
         );
+    }
+
+    #[test]
+    fn free_targets_keep_the_label_as_their_mean_where_clipped_ones_fall_inside_it() {
+        use rand::SeedableRng;
+        let mut cfg = Config::resolve("paper", "InvertedPendulum-v5", None, &[]).unwrap();
+        cfg.pi.repeat = 20_000;
+        assert_eq!(cfg.pi.target_bounds, TargetBounds::Clip, "the paper clips");
+        // One action dimension in [-1, 1]; a label on the upper bound, one in the middle.
+        let (lo, hi) = (vec![-1.0], vec![1.0]);
+        let labels = [1.0f32, 0.0];
+        let sigma = [0.2];
+        let mean = |y: &[f32], k: usize| {
+            let v: Vec<f64> = y.iter().skip(k).step_by(2).map(|&x| f64::from(x)).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let draw = |cfg: &Config| {
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            policy_targets(&labels, Some(&sigma), (&lo, &hi), cfg, &mut rng)
+        };
+        let clipped = draw(&cfg);
+        cfg.pi.target_bounds = TargetBounds::Free;
+        let free = draw(&cfg);
+        // Each mean is over 20,000 draws of sd 0.2: its own sd is 0.0014.
+        assert!(clipped.iter().all(|&x| (-1.0..=1.0).contains(&x)));
+        let inside = 0.2 * std::f64::consts::FRAC_1_SQRT_2 / std::f64::consts::PI.sqrt();
+        assert!(
+            (mean(&clipped, 0) - (1.0 - inside)).abs() < 0.006,
+            "clipped at the bound: 1 - 0.2 E[max(N, 0)] = {}, got {}",
+            1.0 - inside,
+            mean(&clipped, 0)
+        );
+        assert!(free.iter().any(|&x| x > 1.0), "free targets pass the bound");
+        assert!((mean(&free, 0) - 1.0).abs() < 0.006, "{}", mean(&free, 0));
+        assert!((mean(&free, 1) - 0.0).abs() < 0.006, "{}", mean(&free, 1));
+        // The same noise: where no clip acts, the two forms agree bit for bit.
+        for (c, f) in clipped.iter().zip(&free) {
+            if (-1.0..=1.0).contains(f) {
+                assert_eq!(c, f);
+            }
+        }
+        // Without noise (the greedy tail) a label inside the box is its own target in both.
+        let greedy = policy_targets(
+            &labels,
+            None,
+            (&lo, &hi),
+            &cfg,
+            &mut ChaCha8Rng::seed_from_u64(3),
+        );
+        assert!(greedy.chunks(2).all(|r| r == [1.0, 0.0]));
     }
 
     #[test]
