@@ -756,12 +756,13 @@ fn too_deep(source: &str) -> ConfigError {
 fn from_table(table: toml::Table, source_name: &str) -> Result<Config, ConfigError> {
     serde_path_to_error::deserialize(Value::Table(table)).map_err(
         |e: serde_path_to_error::Error<toml::de::Error>| {
+            // The empty path (an error about the whole table) prints as ".".
             let path = e.path().to_string();
-            let message = e.inner().message().to_string();
+            let message = e.inner().message();
             ConfigError::Invalid {
                 source_name: source_name.to_string(),
-                message: if path.is_empty() || path == "." {
-                    message
+                message: if path == "." {
+                    message.to_string()
                 } else {
                     format!("{path}: {message}")
                 },
@@ -1048,6 +1049,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("m.batch: invalid type"), "{e}");
+        // An error about the whole table has no key in front.
+        let e = Config::from_toml("", "here").unwrap_err().to_string();
+        assert!(e.starts_with("here: missing field"), "{e}");
         let c = Config::resolve(
             "paper",
             "Hopper-v5",
