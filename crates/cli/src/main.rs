@@ -36,9 +36,11 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    return_freed_buffers_to_the_os();
     exit_quietly_on_a_closed_pipe();
     let cli = Cli::parse();
+    if runs_cilo_phases(&cli.command) {
+        return_freed_buffers_to_the_os();
+    }
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(args),
         Command::Collect(args) => cmd::collect::run(args),
@@ -70,6 +72,26 @@ fn exit_quietly_on_a_closed_pipe() {
     }
 }
 
+/// True for the commands that run or evaluate CILO's phases, whose memory is measured against
+/// the 300 MB bar, and for the benchmarks of those phases and of their networks: they return
+/// freed buffers to the system at once. The others (collecting, replay, signatures, and the
+/// signature and environment benchmarks, which time the libraries on general workloads against
+/// Python peers) keep glibc's defaults, the allocator a program that links the libraries gets
+/// and the one the peers run with. Under this setting the signature workloads W1-W4 took
+/// 10-30% longer (each call's scratch a fresh mapping).
+fn runs_cilo_phases(command: &Command) -> bool {
+    matches!(
+        command,
+        Command::Demo(_)
+            | Command::Train(_)
+            | Command::Eval(_)
+            | Command::Reproduce(_)
+            | Command::Bench(
+                cmd::bench::BenchCommand::Iteration(_) | cmd::bench::BenchCommand::Nn(_)
+            )
+    )
+}
+
 /// Makes glibc serve every allocation of 128 KiB or more with its own mapping, so a buffer
 /// freed between CILO's phases leaves the process at once. By default glibc raises that
 /// threshold after the first large free and then keeps freed buffers in its heap: measured on
@@ -77,7 +99,8 @@ fn exit_quietly_on_a_closed_pipe() {
 /// this and 297 MB with it.
 fn return_freed_buffers_to_the_os() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only changes the allocator's tuning; it is called before any thread starts.
+    // SAFETY: mallopt only changes the allocator's tuning; it is called before any thread starts
+    // (argument parsing starts none).
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
     }

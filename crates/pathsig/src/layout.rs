@@ -81,7 +81,41 @@ pub(crate) fn zeros<T: Scalar>(len: usize, d: usize, depth: usize) -> Result<Vec
         .try_reserve_exact(len)
         .map_err(|_| SigError::TooLarge { d, depth })?;
     drop(probe);
-    Ok(vec![T::ZERO; len])
+    let out = vec![T::ZERO; len];
+    advise_huge_pages(&out);
+    Ok(out)
+}
+
+/// Buffers of at least this many bytes are backed by transparent huge pages where the kernel
+/// allows it (NumPy, which the Python peers allocate with, applies the same advice from 4 MiB).
+const HUGE_PAGE_MIN_BYTES: usize = 4 << 20;
+
+/// Asks Linux to back the whole 4 KiB pages of a large, still untouched buffer with 2 MiB
+/// pages. The first write to a fresh allocation then faults once per 2 MiB instead of once per
+/// 4 KiB: on a batch of 1,000 depth-4 signatures in `d = 11` (129 MB) the 4 KiB faults were a
+/// third of the time. Only advice: the values are the same either way, and nothing happens
+/// where transparent huge pages are off or on other systems.
+fn advise_huge_pages<T>(buf: &[T]) {
+    #[cfg(target_os = "linux")]
+    {
+        let bytes = std::mem::size_of_val(buf);
+        if bytes < HUGE_PAGE_MIN_BYTES {
+            return;
+        }
+        const PAGE: usize = 4096;
+        let start = (buf.as_ptr() as usize).div_ceil(PAGE) * PAGE;
+        let end = (buf.as_ptr() as usize + bytes) / PAGE * PAGE;
+        if end > start {
+            // SAFETY: `[start, end)` lies inside `buf`'s allocation, which outlives the call;
+            // MADV_HUGEPAGE changes how pages are backed, never their contents, and its result
+            // is ignored because it is only advice.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = buf;
 }
 
 /// Checks that every value is finite.
@@ -136,4 +170,50 @@ pub(crate) fn check_batch<T: Scalar>(
     }
     check_finite("paths", paths)?;
     Ok(n)
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::*;
+
+    /// The `THPeligible` field of the mapping in `/proc/self/smaps` that holds `addr`.
+    fn thp_eligible(addr: usize) -> Option<bool> {
+        let smaps = std::fs::read_to_string("/proc/self/smaps").ok()?;
+        let mut inside = false;
+        for line in smaps.lines() {
+            let head = line.split_whitespace().next().unwrap_or("");
+            if let Some((lo, hi)) = head.split_once('-') {
+                if let (Ok(lo), Ok(hi)) =
+                    (usize::from_str_radix(lo, 16), usize::from_str_radix(hi, 16))
+                {
+                    inside = (lo..hi).contains(&addr);
+                    continue;
+                }
+            }
+            if inside {
+                if let Some(v) = line.strip_prefix("THPeligible:") {
+                    return Some(v.trim() == "1");
+                }
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn large_outputs_are_advised_to_huge_pages_and_small_ones_are_not() {
+        let mode = std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/enabled")
+            .unwrap_or_default();
+        if !mode.contains("[madvise]") {
+            // Under `always` every mapping is eligible and under `never` none is, so the
+            // advice cannot be seen; the values do not depend on it either way.
+            eprintln!("transparent huge pages not in madvise mode ({mode:?}); skipped");
+            return;
+        }
+        let big: Vec<f64> = zeros((8 << 20) / 8, 11, 4).unwrap();
+        let mid = big.as_ptr() as usize + (4 << 20);
+        assert_eq!(thp_eligible(mid), Some(true), "an 8 MiB output is advised");
+        assert!(big.iter().all(|&x| x == 0.0));
+        let small: Vec<f64> = zeros(1 << 16, 11, 4).unwrap();
+        assert_ne!(thp_eligible(small.as_ptr() as usize + 4096), Some(true));
+    }
 }

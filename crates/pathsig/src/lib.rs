@@ -22,7 +22,8 @@
 //! same order of operations. SIMD code is chosen at run time
 //! (AVX-512, AVX2, or portable), so binaries stay portable; [`set_max_simd_level`] caps it.
 //! The only `unsafe` code is the `std::arch` intrinsics, the `#[target_feature]` entry
-//! points and the call into `matrixmultiply`, each with its safety argument.
+//! points, the call into `matrixmultiply` and, on Linux, the huge-page advice for large
+//! outputs (`madvise`), each with its safety argument.
 //!
 //! ```
 //! // Seed example: the points (5 + t, (5 + t)^2), t = 1..10, to depth 2.
@@ -99,16 +100,22 @@ pub fn signature_batch<T: Scalar>(
         }
         return Ok(out);
     }
-    out.par_chunks_mut(len)
-        .zip(paths.par_chunks(n * d))
-        .for_each_init(
-            || (kernel::Workspace::new(&lay), vec![T::ZERO; len]),
-            |(ws, int), (o, p)| {
+    // One contiguous share of the paths per thread, so that each thread builds its workspace
+    // once: rayon's `for_each_init` builds one per split of the work, and on W2 of `cilo bench
+    // sig` (10 paths) that was about 6 workspaces of 0.8 MB each per call, each a fresh
+    // mapping to fault in under the `cilo` binary's allocator settings.
+    let per = batch.div_ceil(rayon::current_num_threads().max(1));
+    out.par_chunks_mut(len * per)
+        .zip(paths.par_chunks(n * d * per))
+        .for_each(|(outs, ps)| {
+            let mut ws = kernel::Workspace::new(&lay);
+            let mut int = vec![T::ZERO; len];
+            for (o, p) in outs.chunks_exact_mut(len).zip(ps.chunks_exact(n * d)) {
                 int.iter_mut().for_each(|x| *x = T::ZERO);
-                kernel::extend_internal(&lay, ws, int, &p[..d], &p[d..]);
-                ws.to_public(int, o);
-            },
-        );
+                kernel::extend_internal(&lay, &mut ws, &mut int, &p[..d], &p[d..]);
+                ws.to_public(&int, o);
+            }
+        });
     Ok(out)
 }
 

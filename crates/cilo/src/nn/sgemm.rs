@@ -15,6 +15,19 @@ const NR: usize = 32;
 const KC: usize = 256;
 const MC: usize = 96;
 
+/// Largest B-panel buffer (in `f32`s, 4 MiB) a thread keeps for its next product.
+const KEEP_PACK_ELEMS: usize = 1 << 20;
+
+thread_local! {
+    /// The B-panel buffer of this thread's last [`gemm`], reused by the next one. A training
+    /// step makes thousands of products, and a buffer allocated anew each time is a fresh
+    /// mapping under the `cilo` binary's allocator settings (every block of 128 KiB or more),
+    /// whose pages fault in one by one: on a Hopper iteration of `cilo bench iteration` that
+    /// was three quarters of its 900,000 page faults. Larger buffers (D's first layer) are
+    /// freed after use, so that none outlives its product.
+    static B_PACK: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Whether this CPU can run the kernel (and `CILO_NN_NO_AVX512` is not set, which forces the
 /// `gemm` crate path for comparisons).
 pub fn available() -> bool {
@@ -307,7 +320,9 @@ pub fn gemm(
     if m == 0 || n == 0 {
         return;
     }
-    let mut bpack = Vec::new();
+    // Taken out of the thread's slot for the call (a product nested in this one on the same
+    // thread, through rayon's work stealing, finds it empty and allocates its own).
+    let mut bpack = B_PACK.with(|slot| std::mem::take(&mut *slot.borrow_mut()));
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
@@ -357,6 +372,14 @@ pub fn gemm(
     }
     if k == 0 && !accumulate {
         c[..m * n].fill(0.0);
+    }
+    if bpack.capacity() <= KEEP_PACK_ELEMS {
+        B_PACK.with(|slot| {
+            let mut kept = slot.borrow_mut();
+            if bpack.capacity() > kept.capacity() {
+                *kept = bpack;
+            }
+        });
     }
 }
 
