@@ -924,6 +924,10 @@ mod tests {
             if falling_rate {
                 overrides.push("pi.lr_final=1e-4".into());
             }
+            let free_targets = task == "Hopper-v5";
+            if free_targets {
+                overrides.push("pi.target_bounds=\"free\"".into());
+            }
             let mut expected = Config::resolve("recovery", &task, None, &overrides).unwrap();
             expected.preset = "refine".into();
             let got = Config::resolve("refine", &task, None, &[]).unwrap();
@@ -934,6 +938,11 @@ mod tests {
                 "{task}: refine only where measured to help"
             );
             assert_eq!(got.pi.lr_final > 0.0, falling_rate, "{task}");
+            assert_eq!(
+                got.pi.target_bounds == TargetBounds::Free,
+                free_targets,
+                "{task}: unclipped exploration targets only where measured to help"
+            );
         }
     }
 
