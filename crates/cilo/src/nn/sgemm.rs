@@ -23,8 +23,8 @@ thread_local! {
     /// step makes thousands of products, and a buffer allocated anew each time is a fresh
     /// mapping under the `cilo` binary's allocator settings (every block of 128 KiB or more),
     /// whose pages fault in one by one: on a Hopper iteration of `cilo bench iteration` that
-    /// was three quarters of its 900,000 page faults. Larger buffers (D's first layer) are
-    /// freed after use, so that none outlives its product.
+    /// was three quarters of its 900,000 page faults. Products that need a larger one (D's
+    /// first layer) allocate their own and free it after use, so that none outlives its product.
     static B_PACK: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -58,8 +58,10 @@ impl View<'_> {
 
 fn pack_b(b: View, pc: usize, kc: usize, n: usize, out: &mut Vec<f32>) {
     let panels = n.div_ceil(NR);
-    out.resize(panels * kc * NR, 0.0);
-    out.truncate(panels * kc * NR);
+    let len = panels * kc * NR;
+    // Exactly the size needed, so a buffer [`gemm`] keeps stays within its limit.
+    out.reserve_exact(len.saturating_sub(out.len()));
+    out.resize(len, 0.0);
     out.par_chunks_mut(kc * NR)
         .enumerate()
         .for_each(|(jp, dst)| {
@@ -320,9 +322,16 @@ pub fn gemm(
     if m == 0 || n == 0 {
         return;
     }
-    // Taken out of the thread's slot for the call (a product nested in this one on the same
-    // thread, through rayon's work stealing, finds it empty and allocates its own).
-    let mut bpack = B_PACK.with(|slot| std::mem::take(&mut *slot.borrow_mut()));
+    // Its largest block (the first) decides whether the product may use the thread's kept
+    // buffer: one over the limit allocates its own, so the kept one survives it. The kept
+    // buffer is taken out of the slot for the call (a product nested in this one on the same
+    // thread, through rayon's work stealing, finds the slot empty and allocates its own).
+    let keep = n.div_ceil(NR) * KC.min(k) * NR <= KEEP_PACK_ELEMS;
+    let mut bpack = if keep {
+        B_PACK.with(|slot| std::mem::take(&mut *slot.borrow_mut()))
+    } else {
+        Vec::new()
+    };
     let mut pc = 0;
     while pc < k {
         let kc = KC.min(k - pc);
@@ -373,7 +382,7 @@ pub fn gemm(
     if k == 0 && !accumulate {
         c[..m * n].fill(0.0);
     }
-    if bpack.capacity() <= KEEP_PACK_ELEMS {
+    if keep {
         B_PACK.with(|slot| {
             let mut kept = slot.borrow_mut();
             if bpack.capacity() > kept.capacity() {
