@@ -22,6 +22,9 @@ use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
+pub mod intervals;
+use intervals::{difference_interval, Interval, Verdict};
+
 /// What to reproduce.
 #[derive(Debug, Clone)]
 pub struct Plan {
@@ -77,6 +80,16 @@ pub struct ResultRow {
     pub p_mean: f64,
     /// Standard deviation of that over seeds.
     pub p_std: f64,
+    /// Each seed's best checkpoint's mean P, in seed order.
+    pub p_seeds: Vec<f64>,
+    /// The 95% bootstrap interval of `p_mean`, over seeds and their episodes
+    /// ([`intervals`]); NaN when there is none.
+    pub p_lo95: f64,
+    /// Its upper end.
+    pub p_hi95: f64,
+    /// Every seed's P per evaluation episode, in seed order (what the intervals resample).
+    #[serde(skip)]
+    pub episode_p: Vec<Vec<f64>>,
     /// Mean over seeds of P in the last iteration's rollouts (the trend, not the best).
     pub p_last: f64,
     /// Mean AER over seeds.
@@ -413,6 +426,20 @@ fn table_group(
         evals.push(e);
     }
     let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
+    let episode_p: Vec<Vec<f64>> = evals
+        .iter()
+        .map(|e| {
+            let refs = e.references;
+            e.returns
+                .iter()
+                .map(|&r| crate::algo::steps::performance(r, refs.expert, refs.random))
+                .collect()
+        })
+        .collect();
+    let ci = intervals::interval(&episode_p).unwrap_or(Interval {
+        lo: f64::NAN,
+        hi: f64::NAN,
+    });
     let aers: Vec<f64> = evals.iter().map(|e| e.aer_mean).collect();
     let (p_mean, p_std) = crate::algo::steps::mean_std(&ps);
     let (aer_mean, aer_std) = crate::algo::steps::mean_std(&aers);
@@ -425,6 +452,10 @@ fn table_group(
         seeds: evals.len(),
         p_mean,
         p_std,
+        p_seeds: ps,
+        p_lo95: ci.lo,
+        p_hi95: ci.hi,
+        episode_p,
         p_last: per_seed_curves.iter().filter_map(|c| c.last()).sum::<f64>()
             / per_seed_curves.len().max(1) as f64,
         aer_mean,
@@ -472,7 +503,8 @@ struct StoredRun {
 ///
 /// Nor is the label search (`refine.*`) a setting of a BC run: BC learns the expert's own
 /// actions and has no labels to refine, so a preset that turns the search on for a task keeps
-/// that task's BC runs.
+/// that task's BC runs. Nor is `pi.target_bounds` where the run's expert's actions all lie within
+/// the action bounds: BC does not explore, so its targets are those actions, clipped or not.
 fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredRun, TrainError> {
     let path = dir.join(files::CONFIG);
     let text = std::fs::read_to_string(&path).map_err(|e| TrainError::file(&path, e))?;
@@ -482,6 +514,11 @@ fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredR
     if stored.method == Method::Bc && asked.method == Method::Bc {
         stored.refine = Default::default();
         asked.refine = Default::default();
+        if stored.pi.target_bounds != asked.pi.target_bounds
+            && expert_actions_within_bounds(dir, &stored.env)?
+        {
+            asked.pi.target_bounds = stored.pi.target_bounds;
+        }
     }
     let asked = &asked;
     if stored == *asked {
@@ -515,6 +552,25 @@ fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredR
         stored: only(&a, &b),
         asked: only(&b, &a),
     })
+}
+
+/// Whether every action of a run's expert lies within its environment's action bounds. BC does
+/// not explore, so its targets are the expert's actions, and whether they are clipped to the
+/// bounds (`pi.target_bounds`) changes nothing when they are all inside them: such a BC run is
+/// the same run under either setting.
+fn expert_actions_within_bounds(dir: &Path, env: &str) -> Result<bool, TrainError> {
+    let expert = Dataset::read(&dir.join(files::EXPERT))?;
+    let env = envs::make(env)?;
+    let space = env.action_space();
+    let a = expert.act_dim;
+    if a != space.low.len() {
+        return Ok(false);
+    }
+    Ok(expert.actions.chunks_exact(a).all(|row| {
+        row.iter()
+            .zip(space.low.iter().zip(&space.high))
+            .all(|(&x, (&lo, &hi))| (lo..=hi).contains(&x))
+    }))
 }
 
 /// Where `cilo reproduce` keeps a run: `OUT/runs/TASK/METHOD/seedN`.
@@ -576,7 +632,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -621,9 +677,13 @@ fn write_results(
     md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for r in rows {
+    let against = against_cilo(rows);
+    for (r, vs) in rows.iter().zip(&against) {
+        let vs_cells = vs.map_or(",,".to_string(), |c| {
+            format!("{:.4},{:.4},{:.4}", c.diff, c.interval.lo, c.interval.hi)
+        });
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -646,7 +706,15 @@ fn write_results(
                 String::new()
             },
             r.peak_runs_in_process,
-            r.peak_iterations.0
+            r.peak_iterations.0,
+            r.p_lo95,
+            r.p_hi95,
+            r.p_seeds
+                .iter()
+                .map(|p| format!("{p:.4}"))
+                .collect::<Vec<_>>()
+                .join(";"),
+            vs_cells
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -667,6 +735,7 @@ fn write_results(
             memory_cell(r)
         ));
     }
+    md.push_str(&uncertainty_section(rows, &against));
     let w = |name: &str, text: &str| {
         crate::run::atomic::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| TrainError::file(out, e))
@@ -698,6 +767,86 @@ fn write_results(
         })
         .collect();
     draw_png(&out.join("curves.png"), &panels).map_err(TrainError::Plot)
+}
+
+/// A row's P against the CILO row of its task: `CILO - this`, with its 95% interval.
+#[derive(Debug, Clone, Copy)]
+struct AgainstCilo {
+    diff: f64,
+    interval: Interval,
+}
+
+/// For each row other than a CILO one, CILO's mean P minus the row's, where the table has a
+/// CILO row of the same task with episodes to resample.
+fn against_cilo(rows: &[ResultRow]) -> Vec<Option<AgainstCilo>> {
+    rows.iter()
+        .map(|r| {
+            if r.method == "cilo" {
+                return None;
+            }
+            let cilo = rows
+                .iter()
+                .find(|c| c.task == r.task && c.method == "cilo")?;
+            let interval = difference_interval(&cilo.episode_p, &r.episode_p)?;
+            Some(AgainstCilo {
+                diff: intervals::mean_of_seed_means(&cilo.episode_p)
+                    - intervals::mean_of_seed_means(&r.episode_p),
+                interval,
+            })
+        })
+        .collect()
+}
+
+/// The part of `results.md` that says how sure each row is: each seed's P, the row's 95%
+/// interval, and where CILO stands against each other method of its task.
+fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> String {
+    let mut md = format!(
+        "\n**How sure each row is.** A 95% interval of the row's P from a two-level bootstrap ({} draws, fixed seed): the seeds drawn with replacement, then each drawn seed's evaluation episodes. With 3 seeds it is a rough measure, not a test. Against the expert: above or below where the interval leaves out P 1.0, level where it holds it.\n\n| task | method | P of each seed | P, 95% interval | against the expert |\n|---|---|---|---|---|\n",
+        intervals::RESAMPLES
+    );
+    for r in rows {
+        let seeds = r
+            .p_seeds
+            .iter()
+            .map(|p| format!("{p:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let expert = if r.p_lo95 > 1.0 {
+            "above"
+        } else if r.p_hi95 < 1.0 {
+            "below"
+        } else if r.p_lo95 <= 1.0 {
+            "level"
+        } else {
+            "-"
+        };
+        md.push_str(&format!(
+            "| {} | {} | {seeds} | [{:.3}, {:.3}] | {expert} |\n",
+            r.task, r.method, r.p_lo95, r.p_hi95
+        ));
+    }
+    let pairs: Vec<(&ResultRow, &AgainstCilo)> = rows
+        .iter()
+        .zip(against)
+        .filter_map(|(r, a)| a.as_ref().map(|a| (r, a)))
+        .collect();
+    if !pairs.is_empty() {
+        md.push_str(
+            "\n**CILO against the other methods.** CILO's P minus the method's, both rows resampled as above, independently: ahead or behind where the 95% interval of the difference leaves out zero, not separated where it holds it.\n\n| task | method | CILO - method | 95% interval | CILO is |\n|---|---|---|---|---|\n",
+        );
+        for (r, a) in pairs {
+            md.push_str(&format!(
+                "| {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} |\n",
+                r.task,
+                r.method,
+                a.diff,
+                a.interval.lo,
+                a.interval.hi,
+                Verdict::of(a.interval).word()
+            ));
+        }
+    }
+    md
 }
 
 /// What the rows of some runs' `metrics.csv` say of their memory.
@@ -767,6 +916,10 @@ mod tests {
             seeds: 3,
             p_mean: 1.0,
             p_std: 0.0,
+            p_seeds: vec![1.0; 3],
+            p_lo95: 1.0,
+            p_hi95: 1.0,
+            episode_p: vec![vec![1.0; 4]; 3],
             p_last: 1.0,
             aer_mean: 1.0,
             aer_std: 0.0,
@@ -780,6 +933,47 @@ mod tests {
             peak_runs_in_process: runs,
             peak_iterations: (measured, all),
         }
+    }
+
+    #[test]
+    fn cilo_is_compared_with_each_other_method_of_its_task_only() {
+        let with = |task: &str, method: &str, p: [f64; 3]| {
+            let mut r = row(1.0, 1, 1, 1);
+            r.task = task.into();
+            r.method = method.into();
+            r.p_seeds = p.to_vec();
+            // Each seed's 50 episodes spread evenly over its P +- 0.05.
+            r.episode_p = p
+                .iter()
+                .map(|&c| (0..50).map(|i| c - 0.05 + 0.1 * i as f64 / 49.0).collect())
+                .collect();
+            r
+        };
+        let rows = vec![
+            with("Hopper-v5", "cilo", [0.99, 1.0, 0.995]),
+            with("Hopper-v5", "bc", [0.80, 0.81, 0.79]),
+            with("Hopper-v5", "bco", [0.95, 1.05, 1.0]),
+            with("Ant-v5", "bc", [0.5, 0.5, 0.5]),
+        ];
+        let a = against_cilo(&rows);
+        assert!(a[0].is_none() && a[3].is_none(), "no CILO row for Ant");
+        let bc = a[1].unwrap();
+        assert!((bc.diff - 0.195).abs() < 1e-9, "{bc:?}");
+        assert_eq!(Verdict::of(bc.interval), Verdict::Ahead);
+        assert_eq!(Verdict::of(a[2].unwrap().interval), Verdict::NotSeparated);
+        let md = uncertainty_section(&rows, &a);
+        assert!(md.contains("| Hopper-v5 | bc | +0.195 |"), "{md}");
+        assert!(
+            md.contains("| ahead |") && md.contains("| not separated |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| Hopper-v5 | cilo | 0.990, 1.000, 0.995 |"),
+            "{md}"
+        );
+        // The rows' intervals are the helper's [1, 1]: level with the expert.
+        assert!(md.contains("| [1.000, 1.000] | level |"), "{md}");
+        assert!(!md.contains("| Ant-v5 | bc | +"), "{md}");
     }
 
     #[test]

@@ -117,6 +117,19 @@ fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
     let rows = reproduce(&refined, &out, |_| {}, |_, _| trained += 1).unwrap();
     assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
     assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
+    // Nor, for BC, whether its targets are clipped to the action bounds, where its expert's
+    // actions all lie inside them (the demo's do): it learns them as they are either way.
+    let mut free = refined.clone();
+    free.overrides.push("pi.target_bounds=\"free\"".into());
+    let rows = reproduce(&free, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
+    // One expert action outside the bounds makes the clip a setting of BC again.
+    let run_expert = run.join("expert.npz");
+    let mut data = cilo::data::Dataset::read(&run_expert).unwrap();
+    data.actions[0] = 1e3;
+    data.write(&run_expert, Layout::Experts).unwrap();
+    let e = reproduce(&free, &out, |_| {}, |_, _| {}).expect_err("clipping now matters");
+    assert!(e.to_string().contains("pi.target_bounds"), "{e}");
     // Other settings are still refused.
     recovery.overrides.push("recovery.noise=0.2".into());
     let e = reproduce(&recovery, &out, |_| {}, |_, _| {}).expect_err("other settings");
