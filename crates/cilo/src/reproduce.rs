@@ -562,15 +562,13 @@ fn expert_actions_within_bounds(dir: &Path, env: &str) -> Result<bool, TrainErro
     let expert = Dataset::read(&dir.join(files::EXPERT))?;
     let env = envs::make(env)?;
     let space = env.action_space();
-    let a = expert.act_dim;
-    if a != space.low.len() {
+    if expert.act_dim != space.dim() {
         return Ok(false);
     }
-    Ok(expert.actions.chunks_exact(a).all(|row| {
-        row.iter()
-            .zip(space.low.iter().zip(&space.high))
-            .all(|(&x, (&lo, &hi))| (lo..=hi).contains(&x))
-    }))
+    Ok(expert
+        .actions
+        .chunks_exact(expert.act_dim)
+        .all(|row| space.contains(row)))
 }
 
 /// Where `cilo reproduce` keeps a run: `OUT/runs/TASK/METHOD/seedN`.
@@ -789,8 +787,7 @@ fn against_cilo(rows: &[ResultRow]) -> Vec<Option<AgainstCilo>> {
                 .find(|c| c.task == r.task && c.method == "cilo")?;
             let interval = difference_interval(&cilo.episode_p, &r.episode_p)?;
             Some(AgainstCilo {
-                diff: intervals::mean_of_seed_means(&cilo.episode_p)
-                    - intervals::mean_of_seed_means(&r.episode_p),
+                diff: cilo.p_mean - r.p_mean,
                 interval,
             })
         })
@@ -811,14 +808,14 @@ fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> S
             .map(|p| format!("{p:.3}"))
             .collect::<Vec<_>>()
             .join(", ");
-        let expert = if r.p_lo95 > 1.0 {
-            "above"
-        } else if r.p_hi95 < 1.0 {
-            "below"
-        } else if r.p_lo95 <= 1.0 {
-            "level"
-        } else {
-            "-"
+        let against_expert = Interval {
+            lo: r.p_lo95 - 1.0,
+            hi: r.p_hi95 - 1.0,
+        };
+        let expert = match Verdict::of(against_expert) {
+            Verdict::Ahead => "above",
+            Verdict::Behind => "below",
+            Verdict::NotSeparated => "level",
         };
         md.push_str(&format!(
             "| {} | {} | {seeds} | [{:.3}, {:.3}] | {expert} |\n",
@@ -942,6 +939,7 @@ mod tests {
             r.task = task.into();
             r.method = method.into();
             r.p_seeds = p.to_vec();
+            r.p_mean = p.iter().sum::<f64>() / 3.0;
             // Each seed's 50 episodes spread evenly over its P +- 0.05.
             r.episode_p = p
                 .iter()

@@ -63,19 +63,6 @@ impl Verdict {
     }
 }
 
-/// The mean over seeds of each seed's mean episode score; seeds with no episode are skipped.
-pub fn mean_of_seed_means(seeds: &[Vec<f64>]) -> f64 {
-    let means: Vec<f64> = seeds
-        .iter()
-        .filter(|s| !s.is_empty())
-        .map(|s| s.iter().sum::<f64>() / s.len() as f64)
-        .collect();
-    if means.is_empty() {
-        return f64::NAN;
-    }
-    means.iter().sum::<f64>() / means.len() as f64
-}
-
 /// One two-level draw of a row: seeds with replacement, then each drawn seed's episodes.
 fn draw(seeds: &[&Vec<f64>], rng: &mut ChaCha8Rng) -> f64 {
     let mut total = 0.0;
@@ -141,13 +128,6 @@ mod tests {
     }
 
     #[test]
-    fn the_mean_is_over_seeds_of_their_episode_means() {
-        let seeds = vec![vec![1.0, 0.0], vec![0.5], vec![]];
-        assert_eq!(mean_of_seed_means(&seeds), 0.5);
-        assert!(mean_of_seed_means(&[vec![]]).is_nan());
-    }
-
-    #[test]
     fn an_interval_holds_its_row_and_narrows_with_more_episodes_and_seeds() {
         let few = vec![episodes(0.9, 0.2, 10), episodes(0.8, 0.2, 10)];
         let many: Vec<Vec<f64>> = (0..8)
@@ -155,7 +135,7 @@ mod tests {
             .collect();
         let a = interval(&few).unwrap();
         let b = interval(&many).unwrap();
-        let m = mean_of_seed_means(&few);
+        let m = (0.9 + 0.8) / 2.0;
         assert!(a.lo < m && m < a.hi, "{a:?} {m}");
         assert!(b.hi - b.lo < (a.hi - a.lo) / 2.0, "{a:?} {b:?}");
         // Identical draws every time.
