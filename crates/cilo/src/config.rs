@@ -330,6 +330,16 @@ pub struct RecoveryConfig {
     /// box's half-width; the action is then clipped to the box.
     #[serde(default = "default_replay_noise")]
     pub noise: f64,
+    /// The first steps of each expert episode counted as its launch (from rest to the gait), for
+    /// `launch_share`; 0 (the default) with it.
+    #[serde(default)]
+    pub launch_steps: usize,
+    /// The share of the walks that start in an expert episode's launch (its first
+    /// `launch_steps` steps) instead of anywhere: the launch is a few per cent of the expert's
+    /// states, and there the expert's episodes lie farthest apart. 0 (the default): every walk
+    /// starts at a uniformly drawn expert state.
+    #[serde(default)]
+    pub launch_share: f64,
 }
 
 impl Default for RecoveryConfig {
@@ -338,6 +348,8 @@ impl Default for RecoveryConfig {
             transitions: 0,
             horizon: default_recovery_horizon(),
             noise: default_replay_noise(),
+            launch_steps: 0,
+            launch_share: 0.0,
         }
     }
 }
@@ -590,6 +602,12 @@ impl Config {
             ("expert_replay.noise", self.expert_replay.noise, 0.0, 10.0),
             ("recovery.noise", self.recovery.noise, 0.0, 10.0),
             (
+                "recovery.launch_share",
+                self.recovery.launch_share,
+                0.0,
+                1.0,
+            ),
+            (
                 "random_pool.from_expert_action_scale",
                 self.random_pool.from_expert_action_scale,
                 1.0,
@@ -602,6 +620,13 @@ impl Config {
         }
         if self.recovery.horizon == 0 {
             return fail("recovery.horizon must be at least 1".into());
+        }
+        if self.recovery.launch_share > 0.0 && self.recovery.launch_steps == 0 {
+            return fail(format!(
+                "recovery.launch_share is {} but recovery.launch_steps is 0: say how many of \
+                 each expert episode's first steps are its launch",
+                self.recovery.launch_share
+            ));
         }
         if !(self.refine.effort.is_finite() && self.refine.effort >= 0.0) {
             return fail(format!(
@@ -1083,6 +1108,20 @@ mod tests {
         assert_eq!(c.refine.effort, 1e-3);
         let e = Config::resolve("paper", "Hopper-v5", None, &["nokey".into()]).unwrap_err();
         assert!(e.to_string().contains("KEY=VALUE"), "{e}");
+        // A launch share needs its launch, and is a share.
+        let launch = |v: &[&str]| {
+            let v: Vec<String> = v.iter().map(|s| s.to_string()).collect();
+            Config::resolve("recovery", "Hopper-v5", None, &v)
+        };
+        let e = launch(&["recovery.launch_share=0.5"]).unwrap_err();
+        assert!(e.to_string().contains("recovery.launch_steps"), "{e}");
+        let e = launch(&["recovery.launch_share=1.5", "recovery.launch_steps=50"]).unwrap_err();
+        assert!(e.to_string().contains("recovery.launch_share"), "{e}");
+        let c = launch(&["recovery.launch_share=0.5", "recovery.launch_steps=50"]).unwrap();
+        assert_eq!(
+            (c.recovery.launch_steps, c.recovery.launch_share),
+            (50, 0.5)
+        );
     }
 
     #[test]

@@ -503,7 +503,8 @@ struct StoredRun {
 ///
 /// Nor is the label search (`refine.*`) a setting of a BC run: BC learns the expert's own
 /// actions and has no labels to refine, so a preset that turns the search on for a task keeps
-/// that task's BC runs. Nor is `pi.target_bounds` where the run's expert's actions all lie within
+/// that task's BC runs, nor are the recovery labels (`recovery.*`), which only a run with an
+/// inverse model makes. Nor is `pi.target_bounds` where the run's expert's actions all lie within
 /// the action bounds: BC does not explore, so its targets are those actions, clipped or not.
 fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredRun, TrainError> {
     let path = dir.join(files::CONFIG);
@@ -514,6 +515,8 @@ fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredR
     if stored.method == Method::Bc && asked.method == Method::Bc {
         stored.refine = Default::default();
         asked.refine = Default::default();
+        stored.recovery = Default::default();
+        asked.recovery = Default::default();
         if stored.pi.target_bounds != asked.pi.target_bounds
             && expert_actions_within_bounds(dir, &stored.env)?
         {

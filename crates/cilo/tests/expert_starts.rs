@@ -7,6 +7,7 @@ use cilo::algo::expert_starts::{
 };
 use cilo::algo::rng_for;
 use cilo::algo::trainer::dataset_transitions;
+use cilo::config::RecoveryConfig;
 use cilo::demo::{demo_expert, DEMO_ENV};
 
 #[test]
@@ -135,9 +136,7 @@ fn recovery_walks_follow_the_labels_and_head_for_the_expert_s_later_state() {
             DEMO_ENV,
             &pairs,
             &pairs.actions,
-            300,
-            3,
-            noise,
+            &recovery(300, 3, noise),
             &mut rng_for(4, 0, 7),
         )
         .unwrap()
@@ -176,14 +175,90 @@ fn recovery_walks_follow_the_labels_and_head_for_the_expert_s_later_state() {
         "Ant-v5",
         &pairs,
         &pairs.actions,
-        1,
-        3,
-        0.0,
+        &recovery(1, 3, 0.0),
         &mut rng_for(0, 0, 0),
     )
     .err()
     .unwrap();
     assert!(e.to_string().contains("recovery"), "{e}");
+}
+
+/// The recovery settings with `transitions` walks of `horizon` steps and `noise`.
+fn recovery(transitions: usize, horizon: usize, noise: f64) -> RecoveryConfig {
+    RecoveryConfig {
+        transitions,
+        horizon,
+        noise,
+        ..RecoveryConfig::default()
+    }
+}
+
+#[test]
+fn a_launch_share_starts_that_share_of_the_walks_in_the_episodes_first_steps() {
+    let expert = demo_expert(0).unwrap();
+    let pairs = dataset_transitions(&expert, 0..expert.len());
+    let d = pairs.obs_dim;
+    // The step within its episode of each expert transition.
+    let mut since = vec![0usize; pairs.len()];
+    for i in 1..pairs.len() {
+        if pairs.next_states[(i - 1) * d..i * d] == pairs.states[i * d..(i + 1) * d] {
+            since[i] = since[i - 1] + 1;
+        }
+    }
+    let launch_steps = 20;
+    assert!(
+        since.iter().filter(|&&t| t < launch_steps).count() * 10 < pairs.len(),
+        "the demo expert's launches are a small part of its states"
+    );
+    let walk = |share: f64, seed: u64| {
+        let cfg = RecoveryConfig {
+            launch_steps,
+            launch_share: share,
+            ..recovery(400, 1, 0.1)
+        };
+        recovery_pairs(
+            DEMO_ENV,
+            &pairs,
+            &pairs.actions,
+            &cfg,
+            &mut rng_for(seed, 0, 7),
+        )
+        .unwrap()
+        .0
+    };
+    // Where each walk started: its target is s_{t+2}, the next state of transition t + 1.
+    let started_in_launch = |next_states: &[f32]| -> usize {
+        next_states
+            .chunks_exact(d)
+            .filter(|&target| {
+                let i = (0..pairs.len())
+                    .find(|&i| &pairs.next_states[i * d..(i + 1) * d] == target)
+                    .expect("every walk heads for an expert state");
+                since[i - 1] < launch_steps
+            })
+            .count()
+    };
+    let all = walk(1.0, 3);
+    assert_eq!(started_in_launch(&all.next_states), all.len());
+    let half = walk(0.5, 3);
+    let n = started_in_launch(&half.next_states);
+    assert!(
+        (150..=250).contains(&n),
+        "{n} of 400 walks in the launch at share 0.5"
+    );
+    // Share 0 draws as the option's absence does: the same walks, whatever launch_steps says.
+    let off = walk(0.0, 3);
+    let absent = recovery_pairs(
+        DEMO_ENV,
+        &pairs,
+        &pairs.actions,
+        &recovery(400, 1, 0.1),
+        &mut rng_for(3, 0, 7),
+    )
+    .unwrap()
+    .0;
+    assert_eq!(off, absent);
+    assert!(started_in_launch(&off.next_states) < 100);
 }
 
 #[test]

@@ -130,10 +130,21 @@ fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
     data.write(&run_expert, Layout::Experts).unwrap();
     let e = reproduce(&free, &out, |_| {}, |_, _| {}).expect_err("clipping now matters");
     assert!(e.to_string().contains("pi.target_bounds"), "{e}");
-    // Other settings are still refused.
-    recovery.overrides.push("recovery.noise=0.2".into());
+    // Nor the recovery labels, which only a run with an inverse model makes.
+    recovery.overrides.extend(
+        [
+            "recovery.noise=0.2",
+            "recovery.launch_steps=20",
+            "recovery.launch_share=0.5",
+        ]
+        .map(String::from),
+    );
+    let rows = reproduce(&recovery, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
+    // Settings BC reads are still refused.
+    recovery.overrides.push("pi.repeat=7".into());
     let e = reproduce(&recovery, &out, |_| {}, |_, _| {}).expect_err("other settings");
-    assert!(e.to_string().contains("recovery.noise = 0.2"), "{e}");
+    assert!(e.to_string().contains("pi.repeat = 7"), "{e}");
 }
 
 #[test]

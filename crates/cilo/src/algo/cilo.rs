@@ -118,9 +118,7 @@ impl Trainer {
                     &cfg.env,
                     &self.expert,
                     &labels,
-                    cfg.recovery.transitions,
-                    cfg.recovery.horizon,
-                    cfg.recovery.noise,
+                    &cfg.recovery,
                     &mut rng_for(seed, it, RNG_RECOVERY),
                 )?;
                 recovery_steps = steps_taken;

@@ -20,6 +20,7 @@ use rand_distr::StandardNormal;
 
 use super::transitions::Transitions;
 use super::TrainError;
+use crate::config::RecoveryConfig;
 use crate::data::Dataset;
 
 /// An environment that can be put in any of the expert's states.
@@ -207,23 +208,23 @@ pub fn replay_error(
     Ok(Some(sum / (pairs.len() * d).max(1) as f64))
 }
 
-/// `transitions` recovery pairs for pi (`recovery`): each starts at an expert state `s_t` drawn
-/// uniformly among those with `horizon` more transitions in the same episode, applies the
-/// labels of transitions `t..t + horizon`, each plus Gaussian noise (`noise` of the box's
-/// half-width, clipped to the box), and pairs the state reached with the expert's
-/// `s_{t + horizon + 1}`. A walk the task ends (a fall) is drawn again, at most `10 x
-/// transitions` draws in all. Returns the pairs as transitions (`states`: the states reached,
-/// `next_states`: the expert's states to head for, `actions`: the last noisy label applied) and
-/// the simulator steps taken.
+/// `cfg.transitions` recovery pairs for pi (`recovery`): each starts at an expert state `s_t`
+/// drawn uniformly among those with `cfg.horizon` more transitions in the same episode (with
+/// probability `cfg.launch_share`, among those of them in an episode's first
+/// `cfg.launch_steps` steps), applies the labels of transitions `t..t + horizon`, each plus
+/// Gaussian noise (`cfg.noise` of the box's half-width, clipped to the box), and pairs the
+/// state reached with the expert's `s_{t + horizon + 1}`. A walk the task ends (a fall) is
+/// drawn again, at most `10 x transitions` draws in all. Returns the pairs as transitions
+/// (`states`: the states reached, `next_states`: the expert's states to head for, `actions`:
+/// the last noisy label applied) and the simulator steps taken.
 pub fn recovery_pairs(
     spec: &str,
     expert: &Transitions,
     labels: &[f32],
-    transitions: usize,
-    horizon: usize,
-    noise: f64,
+    cfg: &RecoveryConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<(Transitions, u64), TrainError> {
+    let (transitions, horizon, noise) = (cfg.transitions, cfg.horizon, cfg.noise);
     let (d, a) = (expert.obs_dim, expert.act_dim);
     let mut sim = StateSetter::new(spec, d, "recovery")?;
     let (low, high) = sim.bounds();
@@ -242,6 +243,23 @@ pub fn recovery_pairs(
     if starts.is_empty() {
         return Ok((out, steps));
     }
+    // The starts in an episode's launch: since[i] counts the transitions before i in its
+    // episode.
+    let launch: Vec<usize> = if cfg.launch_share > 0.0 {
+        let mut since = vec![0usize; n];
+        for i in 1..n {
+            if expert.next_states[(i - 1) * d..i * d] == expert.states[i * d..(i + 1) * d] {
+                since[i] = since[i - 1] + 1;
+            }
+        }
+        starts
+            .iter()
+            .copied()
+            .filter(|&i| since[i] < cfg.launch_steps)
+            .collect()
+    } else {
+        Vec::new()
+    };
     // Label k plus noise, clipped to the box.
     let noisy = |k: usize, action: &mut [f64], rng: &mut ChaCha8Rng| {
         for j in 0..a {
@@ -254,7 +272,13 @@ pub fn recovery_pairs(
     let mut draws = 0;
     while out.len() < transitions && draws < 10 * transitions {
         draws += 1;
-        let t = starts[rng.random_range(0..starts.len())];
+        // No draw for the share when it is off, so that such runs keep their random stream.
+        let from = if !launch.is_empty() && rng.random::<f64>() < cfg.launch_share {
+            &launch
+        } else {
+            &starts
+        };
+        let t = from[rng.random_range(0..from.len())];
         let start: Vec<f64> = expert.states[t * d..(t + 1) * d]
             .iter()
             .map(|&x| f64::from(x))
