@@ -201,7 +201,7 @@ fn a_launch_share_starts_that_share_of_the_walks_in_the_episodes_first_steps() {
     // The step within its episode of each expert transition.
     let mut since = vec![0usize; pairs.len()];
     for i in 1..pairs.len() {
-        if pairs.next_states[(i - 1) * d..i * d] == pairs.states[i * d..(i + 1) * d] {
+        if pairs.continues(i - 1) {
             since[i] = since[i - 1] + 1;
         }
     }

@@ -229,12 +229,11 @@ pub fn recovery_pairs(
     let mut sim = StateSetter::new(spec, d, "recovery")?;
     let (low, high) = sim.bounds();
     let mut out = Transitions::new(d, a);
-    // ahead[i]: how many transitions follow i in the same episode (its next state is the next
-    // transition's state).
+    // ahead[i]: how many transitions follow i in the same episode.
     let n = expert.len();
     let mut ahead = vec![0usize; n];
     for i in (0..n.saturating_sub(1)).rev() {
-        if expert.next_states[i * d..(i + 1) * d] == expert.states[(i + 1) * d..(i + 2) * d] {
+        if expert.continues(i) {
             ahead[i] = ahead[i + 1] + 1;
         }
     }
@@ -248,7 +247,7 @@ pub fn recovery_pairs(
     let launch: Vec<usize> = if cfg.launch_share > 0.0 {
         let mut since = vec![0usize; n];
         for i in 1..n {
-            if expert.next_states[(i - 1) * d..i * d] == expert.states[i * d..(i + 1) * d] {
+            if expert.continues(i - 1) {
                 since[i] = since[i - 1] + 1;
             }
         }

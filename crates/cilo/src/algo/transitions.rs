@@ -36,6 +36,14 @@ impl Transitions {
         self.actions.is_empty()
     }
 
+    /// Whether transition `i` continues into transition `i + 1` (its next state is that one's
+    /// state): the two are consecutive steps of one episode.
+    pub fn continues(&self, i: usize) -> bool {
+        let d = self.obs_dim;
+        i + 1 < self.len()
+            && self.next_states[i * d..(i + 1) * d] == self.states[(i + 1) * d..(i + 2) * d]
+    }
+
     /// Appends one transition.
     pub fn push(&mut self, s: &[f64], a: &[f64], next: &[f64]) {
         self.states.extend(s.iter().map(|&x| x as f32));
@@ -171,6 +179,18 @@ mod tests {
         let z = n.apply(&a);
         let zb = n.apply(&b);
         assert!((z[0] + zb[0]).abs() < 1e-6 && z[1] == 0.0 && z[2] == 0.0);
+    }
+
+    #[test]
+    fn a_transition_continues_where_its_next_state_starts_the_next_one() {
+        let mut t = Transitions::new(1, 1);
+        t.push(&[0.0], &[0.0], &[1.0]);
+        t.push(&[1.0], &[0.0], &[2.0]);
+        t.push(&[0.0], &[0.0], &[1.0]);
+        assert_eq!(
+            (0..3).map(|i| t.continues(i)).collect::<Vec<_>>(),
+            vec![true, false, false]
+        );
     }
 
     #[test]
