@@ -32,8 +32,8 @@ pub struct Plan {
     pub tasks: Vec<String>,
     /// Methods, e.g. `cilo`, `bc`, `bco`.
     pub methods: Vec<String>,
-    /// Seeds 0..seeds.
-    pub seeds: u64,
+    /// The seeds of every task and method, e.g. `0..3`.
+    pub seeds: std::ops::Range<u64>,
     /// Iterations per run (None: the preset's).
     pub iterations: Option<usize>,
     /// The preset.
@@ -176,7 +176,9 @@ pub fn reproduce(
                 .write(&pool, Layout::Experts)?;
         }
         for method in &plan.methods {
-            let mut runs = (0..plan.seeds)
+            let mut runs = plan
+                .seeds
+                .clone()
                 .map(|seed| plan_run(plan, out, task, method, seed))
                 .collect::<Result<Vec<_>, _>>()?;
             if plan.table_only {

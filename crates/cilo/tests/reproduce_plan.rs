@@ -10,7 +10,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
     Plan {
         tasks: vec![DEMO_ENV.to_string()],
         methods: vec!["bc".to_string()],
-        seeds: 1,
+        seeds: 0..1,
         jobs: 1,
         iterations: Some(iterations),
         preset: "paper".to_string(),
@@ -155,7 +155,7 @@ fn table_only_tables_the_finished_runs_and_names_the_others() {
     // Seeds 0 and 1 trained; seed 1's log then cut to its first iteration, as a run killed
     // before its second would hold.
     let mut p = plan(expert, 2);
-    p.seeds = 2;
+    p.seeds = 0..2;
     reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
     let run = |seed: u64| {
         out.join("runs")
@@ -172,7 +172,7 @@ fn table_only_tables_the_finished_runs_and_names_the_others() {
     .unwrap();
     let before = std::fs::read(run(1).join("metrics.csv")).unwrap();
 
-    p.seeds = 3;
+    p.seeds = 0..3;
     p.table_only = true;
     p.jobs = 2;
     let mut trained = 0;
@@ -221,7 +221,8 @@ fn event_files(dir: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
     found
 }
 
-/// Every file of every run's last checkpoint, by path under `out`.
+/// Every file of every run's last checkpoint (BC and CILO, seeds 0 and 1, those trained), by
+/// path under `out`.
 fn checkpoints(out: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     let mut files = Vec::new();
     for method in ["bc", "cilo"] {
@@ -232,6 +233,9 @@ fn checkpoints(out: &std::path::Path) -> Vec<(String, Vec<u8>)> {
                 .join(method)
                 .join(format!("seed{seed}"))
                 .join("checkpoints/last");
+            if !dir.exists() {
+                continue;
+            }
             let dir = std::fs::canonicalize(&dir).unwrap();
             let mut names: Vec<_> = std::fs::read_dir(&dir)
                 .unwrap()
@@ -254,7 +258,7 @@ fn runs_trained_two_at_a_time_are_the_runs_trained_one_by_one() {
     let both = |jobs: usize| {
         let mut p = plan(expert.clone(), 2);
         p.methods = vec!["bc".into(), "cilo".into()];
-        p.seeds = 2;
+        p.seeds = 0..2;
         p.jobs = jobs;
         p.overrides.extend(
             [
@@ -473,4 +477,38 @@ fn extend_resumes_finished_runs_to_more_iterations_and_the_table_names_them() {
     shorter.extend = true;
     let e = reproduce(&shorter, &out, |_| {}, |_, _| {}).expect_err("fewer iterations");
     assert!(e.to_string().contains("iterations = 2"), "{e}");
+}
+
+#[test]
+fn seeds_trained_in_parts_are_the_seeds_trained_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = write_demo_expert(tmp.path());
+    let with = |seeds: std::ops::Range<u64>| {
+        let mut p = plan(expert.clone(), 2);
+        p.seeds = seeds;
+        p
+    };
+    let together = tmp.path().join("together");
+    let parts = tmp.path().join("parts");
+    let rows_together = reproduce(&with(0..2), &together, |_| {}, |_, _| {}).unwrap();
+    // Seed 1 alone first: seed 0 is not trained.
+    reproduce(&with(1..2), &parts, |_| {}, |_, _| {}).unwrap();
+    let seed_dir = |out: &std::path::Path, seed: u64| {
+        out.join("runs")
+            .join(DEMO_ENV)
+            .join(format!("bc/seed{seed}"))
+    };
+    assert!(!seed_dir(&parts, 0).exists());
+    assert!(seed_dir(&parts, 1).join("metrics.csv").exists());
+    // Then seed 0, and the whole range tabled: seed 1 is kept, not trained again.
+    reproduce(&with(0..1), &parts, |_| {}, |_, _| {}).unwrap();
+    let mut trained = 0;
+    let rows_parts = reproduce(&with(0..2), &parts, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!(trained, 0);
+    assert_eq!(rows_parts.len(), 1);
+    assert_eq!(rows_parts[0].seeds, 2);
+    assert_eq!(rows_parts[0].p_seeds, rows_together[0].p_seeds);
+    let files = checkpoints(&together);
+    assert!(files.len() >= 4, "{} checkpoint files", files.len());
+    assert_eq!(checkpoints(&parts), files);
 }

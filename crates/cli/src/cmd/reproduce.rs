@@ -18,9 +18,10 @@ pub struct Args {
     /// Methods (comma-separated): cilo, bc, bco, cilo-no-d, cilo-greedy.
     #[arg(long, value_delimiter = ',', default_value = "cilo,bc,bco")]
     methods: Vec<String>,
-    /// Seeds per task and method (0..N).
-    #[arg(long, default_value_t = 3)]
-    seeds: u64,
+    /// Seeds per task and method: `N` for seeds 0 to N-1, or `A..B` for seeds A to B-1 (to add
+    /// seeds to a reproduction, or to share its seeds among machines).
+    #[arg(long, default_value = "3", value_parser = parse_seeds)]
+    seeds: std::ops::Range<u64>,
     /// Iterations per run (default: the preset's, 1000).
     #[arg(long)]
     iterations: Option<usize>,
@@ -144,5 +145,39 @@ fn expert_file(dir: &Path, task: &str) -> anyhow::Result<PathBuf> {
             dir.display(),
             found
         ),
+    }
+}
+
+/// `--seeds`: `N` (seeds 0 to N-1) or `A..B` (seeds A to B-1), never empty.
+fn parse_seeds(s: &str) -> Result<std::ops::Range<u64>, String> {
+    let number = |t: &str| {
+        t.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("expected N or A..B with whole numbers, got {s:?}"))
+    };
+    let range = match s.split_once("..") {
+        Some((a, b)) => number(a)?..number(b)?,
+        None => 0..number(s)?,
+    };
+    if range.is_empty() {
+        return Err(format!(
+            "{s:?} holds no seed: N must be at least 1, and A..B needs A < B"
+        ));
+    }
+    Ok(range)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_seeds;
+
+    #[test]
+    fn seeds_are_a_count_or_a_range() {
+        assert_eq!(parse_seeds("3"), Ok(0..3));
+        assert_eq!(parse_seeds("1..3"), Ok(1..3));
+        for bad in ["0", "2..2", "3..1", "x", "1..", "-1", "1...3"] {
+            let e = parse_seeds(bad).expect_err(bad);
+            assert!(e.contains(bad), "{e}");
+        }
     }
 }
