@@ -14,6 +14,7 @@ use std::sync::Mutex;
 
 use serde::Serialize;
 
+use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
 use crate::algo::trainer::files;
 use crate::algo::{evaluate, TrainError, Trainer};
 use crate::config::{Config, ConfigError, Method};
@@ -116,6 +117,14 @@ pub struct ResultRow {
     pub peak_runs_in_process: usize,
     /// Iterations of these seeds that recorded their memory, of all their iterations.
     pub peak_iterations: (usize, usize),
+}
+
+impl ResultRow {
+    /// How the row's evaluation episodes, all its seeds' together, spread: the median
+    /// episode's P and the episodes that went wrong.
+    pub fn episode_spread(&self) -> EpisodeSpread {
+        EpisodeSpread::of(&self.episode_p.concat())
+    }
 }
 
 /// One run of the plan.
@@ -635,7 +644,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -682,11 +691,12 @@ fn write_results(
     );
     let against = against_cilo(rows);
     for (r, vs) in rows.iter().zip(&against) {
+        let spread = r.episode_spread();
         let vs_cells = vs.map_or(",,".to_string(), |c| {
             format!("{:.4},{:.4},{:.4}", c.diff, c.interval.lo, c.interval.hi)
         });
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -717,7 +727,10 @@ fn write_results(
                 .map(|p| format!("{p:.4}"))
                 .collect::<Vec<_>>()
                 .join(";"),
-            vs_cells
+            vs_cells,
+            spread.p_median,
+            spread.failed,
+            spread.episodes
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -803,10 +816,13 @@ fn against_cilo(rows: &[ResultRow]) -> Vec<Option<AgainstCilo>> {
 /// interval, and where CILO stands against each other method of its task.
 fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> String {
     let mut md = format!(
-        "\n**How sure each row is.** A 95% interval of the row's P from a two-level bootstrap ({} draws, fixed seed): the seeds drawn with replacement, then each drawn seed's evaluation episodes. With 3 seeds it is a rough measure, not a test. Against the expert: above or below where the interval leaves out P 1.0, level where it holds it.\n\n| task | method | P of each seed | P, 95% interval | against the expert |\n|---|---|---|---|---|\n",
-        intervals::RESAMPLES
+        "\n**How sure each row is.** A 95% interval of the row's P from a two-level bootstrap ({} draws, fixed seed): the seeds drawn with replacement, then each drawn seed's evaluation episodes. With 3 seeds it is a rough measure, not a test. Against the expert: above or below where the interval leaves out P 1.0, level where it holds it. The median episode and the episodes under P {} (all seeds' together) tell a row whose every episode is a little short from one where a few go wrong.\n\n| task | method | P of each seed | P, 95% interval | against the expert | median episode P | episodes under P {} |\n|---|---|---|---|---|---|---|\n",
+        intervals::RESAMPLES,
+        FAILED_BELOW,
+        FAILED_BELOW
     );
     for r in rows {
+        let spread = r.episode_spread();
         let seeds = r
             .p_seeds
             .iter()
@@ -823,8 +839,8 @@ fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> S
             Verdict::NotSeparated => "level",
         };
         md.push_str(&format!(
-            "| {} | {} | {seeds} | [{:.3}, {:.3}] | {expert} |\n",
-            r.task, r.method, r.p_lo95, r.p_hi95
+            "| {} | {} | {seeds} | [{:.3}, {:.3}] | {expert} | {:.3} | {} of {} |\n",
+            r.task, r.method, r.p_lo95, r.p_hi95, spread.p_median, spread.failed, spread.episodes
         ));
     }
     let pairs: Vec<(&ResultRow, &AgainstCilo)> = rows
@@ -977,6 +993,19 @@ mod tests {
         // The rows' intervals are the helper's [1, 1]: level with the expert.
         assert!(md.contains("| [1.000, 1.000] | level |"), "{md}");
         assert!(!md.contains("| Ant-v5 | bc | +"), "{md}");
+    }
+
+    #[test]
+    fn a_rows_spread_is_over_all_its_seeds_episodes() {
+        let mut r = row(1.0, 1, 1, 1);
+        r.seeds = 2;
+        r.p_seeds = vec![0.727, 0.96];
+        r.episode_p = vec![vec![1.0, 0.2, 0.98], vec![0.96]];
+        let spread = r.episode_spread();
+        assert!((spread.p_median - 0.97).abs() < 1e-12, "{spread:?}");
+        assert_eq!((spread.failed, spread.episodes), (1, 4));
+        let md = uncertainty_section(&[r], &[None]);
+        assert!(md.contains("| level | 0.970 | 1 of 4 |"), "{md}");
     }
 
     #[test]

@@ -39,6 +39,8 @@ pub struct Evaluation {
     pub aer_top10_mean: f64,
     /// Every episode's return, in episode order (the seeds' order).
     pub returns: Vec<f64>,
+    /// The typical episode's P and how many went wrong: what the mean alone hides.
+    pub spread: EpisodeSpread,
     /// Mean episode length, steps.
     pub len_mean: f64,
     /// Episodes that ended by the task's rule (a fall) before the time limit.
@@ -65,6 +67,41 @@ pub struct Evaluation {
     /// The same of each expert state to the nearest state of the expert's other episodes: how
     /// far apart the expert's own episodes are (`None` with a single episode).
     pub expert_state_distance: Option<DistanceSummary>,
+}
+
+/// Episodes scoring a P under this went wrong (a fall, a stall, a launch that failed), not
+/// merely ran slower than the expert.
+pub const FAILED_BELOW: f64 = 0.5;
+
+/// How the episodes' P spread: the median episode, and the episodes under [`FAILED_BELOW`]. A
+/// mean P of 0.9 can be every episode at 0.9 or one in ten failing; these tell which.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeSpread {
+    /// Median P over the episodes (the mean of the middle two for an even count; NaN for none).
+    pub p_median: f64,
+    /// Episodes whose P is under [`FAILED_BELOW`].
+    pub failed: usize,
+    /// Episodes.
+    pub episodes: usize,
+}
+
+impl EpisodeSpread {
+    /// The spread of the episodes' P values `p`, in any order.
+    pub fn of(p: &[f64]) -> Self {
+        let mut sorted = p.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let n = sorted.len();
+        let p_median = match n {
+            0 => f64::NAN,
+            _ if n % 2 == 1 => sorted[n / 2],
+            _ => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
+        };
+        EpisodeSpread {
+            p_median,
+            failed: sorted.iter().filter(|&&x| x < FAILED_BELOW).count(),
+            episodes: n,
+        }
+    }
 }
 
 /// Mean and quantiles of distances to the expert's states ([`state_distance::nearest_distances`]).
@@ -256,6 +293,7 @@ pub fn evaluate_at(
             .collect()
     };
     let (p_mean, p_std) = mean_std(&p(&returns));
+    let spread = EpisodeSpread::of(&p(&returns));
     let (aer_mean, aer_std) = mean_std(&returns);
     returns.sort_by(|x, y| y.total_cmp(x));
     let top = &returns[..returns.len().min(10)];
@@ -272,6 +310,7 @@ pub fn evaluate_at(
         p_top10_std,
         aer_top10_mean: mean_std(top).0,
         returns: in_order,
+        spread,
         len_mean,
         terminated,
         reward_terms,
@@ -358,6 +397,17 @@ pub(crate) fn checkpoint_dir(dir: &Path, which: &str) -> Result<std::path::PathB
 mod tests {
     use super::*;
     use crate::algo::rollout::Episode;
+
+    #[test]
+    fn the_spread_is_the_median_episode_and_the_failed_ones() {
+        let s = EpisodeSpread::of(&[1.0, -0.2, 0.9, 0.49, 0.5]);
+        assert_eq!((s.p_median, s.failed, s.episodes), (0.5, 2, 5));
+        let s = EpisodeSpread::of(&[0.96, 0.2, 0.98, 1.0]);
+        assert!((s.p_median - 0.97).abs() < 1e-12, "{s:?}");
+        assert_eq!((s.failed, s.episodes), (1, 4));
+        let none = EpisodeSpread::of(&[]);
+        assert!(none.p_median.is_nan() && none.failed == 0 && none.episodes == 0);
+    }
 
     #[test]
     fn action_rms_is_per_column() {

@@ -73,6 +73,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "  episodes: mean length {:.1} steps; {} of {} ended by the task's rule (a fall) before the time limit",
             e.len_mean, e.terminated, e.episodes
         );
+        println!(
+            "  by episode: median P {:.4}; {} of {} under P {} (went wrong, not merely slower)",
+            e.spread.p_median,
+            e.spread.failed,
+            e.spread.episodes,
+            cilo::algo::eval::FAILED_BELOW
+        );
         let mut sorted = e.returns.clone();
         sorted.sort_by(f64::total_cmp);
         if !sorted.is_empty() {
