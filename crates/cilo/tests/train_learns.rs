@@ -48,6 +48,26 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         e.aer_mean
     );
     assert!(e.len_mean > 0.0 && e.terminated <= 20);
+    // The typical episode and the failed ones; where in the episode the return is earned,
+    // parts that add up to each side's mean return (the demo's expert: its own file's rewards).
+    assert!(e.spread.episodes == 20 && e.spread.failed <= 20);
+    assert!(e.spread.p_median.is_finite());
+    assert_eq!(e.parts.len(), 3);
+    assert_eq!((e.parts[0].from, e.parts[2].to), (0, 1000));
+    let by_part: f64 = e
+        .parts
+        .iter()
+        .map(|q| {
+            let (f, o) = (e.spread.failed as f64, (20 - e.spread.failed) as f64);
+            (q.failed.unwrap_or(0.0) * f + q.others.unwrap_or(0.0) * o) / 20.0
+        })
+        .sum();
+    assert!(
+        (by_part - e.aer_mean).abs() < 1e-6,
+        "{by_part} against {}",
+        e.aer_mean
+    );
+    assert!(e.parts.iter().all(|q| q.expert.is_some()));
     assert_eq!((e.action_rms.len(), e.expert_action_rms.len()), (1, 1));
     assert!(e.action_rms[0] > 0.0 && e.expert_action_rms[0] > 0.0);
     // How far pi's states are from the expert's, next to how far the expert's own episodes are

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use super::episode_parts::{episode_parts, EpisodePart};
 use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::state_distance;
@@ -41,6 +42,9 @@ pub struct Evaluation {
     pub returns: Vec<f64>,
     /// The typical episode's P and how many went wrong: what the mean alone hides.
     pub spread: EpisodeSpread,
+    /// Where in the episode the return is earned: by part of the time limit, for the episodes
+    /// that went wrong, the others and the expert's.
+    pub parts: Vec<EpisodePart>,
     /// Mean episode length, steps.
     pub len_mean: f64,
     /// Episodes that ended by the task's rule (a fall) before the time limit.
@@ -294,6 +298,9 @@ pub fn evaluate_at(
     };
     let (p_mean, p_std) = mean_std(&p(&returns));
     let spread = EpisodeSpread::of(&p(&returns));
+    let limit = venv.envs()[0].max_episode_steps();
+    let rewards: Vec<&[f64]> = eps.iter().map(|e| &e.rewards[..]).collect();
+    let parts = episode_parts(&rewards, &p(&returns), &expert, limit);
     let (aer_mean, aer_std) = mean_std(&returns);
     returns.sort_by(|x, y| y.total_cmp(x));
     let top = &returns[..returns.len().min(10)];
@@ -311,6 +318,7 @@ pub fn evaluate_at(
         aer_top10_mean: mean_std(top).0,
         returns: in_order,
         spread,
+        parts,
         len_mean,
         terminated,
         reward_terms,
@@ -425,6 +433,7 @@ mod tests {
             states: vec![],
             actions: vec![],
             ret: 0.0,
+            rewards: vec![],
             terms,
             len: 0,
             terminated: false,

@@ -3,6 +3,7 @@
 
 pub mod amend;
 pub mod cilo;
+pub mod episode_parts;
 pub mod eval;
 pub mod expert_starts;
 pub mod labels;

@@ -14,6 +14,8 @@ pub struct Episode {
     pub actions: Vec<f64>,
     /// The undiscounted return.
     pub ret: f64,
+    /// The reward of each step, `len` of them: where in the episode the return was earned.
+    pub rewards: Vec<f64>,
     /// The return's named terms summed over the episode (Gymnasium's `info` keys, e.g.
     /// `reward_forward`, `reward_ctrl`; costs negative), in the task's order.
     pub terms: Vec<(&'static str, f64)>,
@@ -55,6 +57,7 @@ where
         let mut paths: Vec<Vec<f64>> = (0..n).map(|i| obs[i * d..(i + 1) * d].to_vec()).collect();
         let mut acts: Vec<Vec<f64>> = vec![Vec::new(); n];
         let mut rets = vec![0.0; n];
+        let mut rewards: Vec<Vec<f64>> = vec![Vec::new(); n];
         let mut terms: Vec<Vec<(&'static str, f64)>> = vec![Vec::new(); n];
         let mut actions = vec![0.0; n * a];
         while current.iter().any(Option::is_some) {
@@ -85,6 +88,7 @@ where
             for &i in &active {
                 acts[i].extend_from_slice(&actions[i * a..(i + 1) * a]);
                 rets[i] += step.rewards[i];
+                rewards[i].push(step.rewards[i]);
                 add_terms(&mut terms[i], &step.terms[i]);
                 let done = step.terminated[i] || step.truncated[i];
                 let last = if done {
@@ -101,6 +105,7 @@ where
                     states: std::mem::replace(&mut paths[i], step.obs[i * d..(i + 1) * d].to_vec()),
                     actions: std::mem::take(&mut acts[i]),
                     ret: std::mem::replace(&mut rets[i], 0.0),
+                    rewards: std::mem::take(&mut rewards[i]),
                     terms: std::mem::take(&mut terms[i]),
                     terminated: step.terminated[i],
                     signature: Vec::new(),
@@ -182,6 +187,13 @@ mod tests {
                 // A constant action of 0.4 costs the same every step.
                 let ctrl = e.terms.iter().find(|(n, _)| *n == "reward_ctrl").unwrap().1;
                 assert!(ctrl < 0.0, "{task}: {ctrl}");
+                // One reward per step, adding up to the return.
+                assert_eq!(e.rewards.len(), e.len, "{task}");
+                let by_step: f64 = e.rewards.iter().sum();
+                assert!(
+                    (by_step - e.ret).abs() <= 1e-9 * e.ret.abs().max(1.0),
+                    "{task}"
+                );
             }
         }
     }

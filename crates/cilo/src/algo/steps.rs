@@ -519,6 +519,7 @@ mod tests {
             states: (0..11).map(f64::from).collect(),
             actions: (0..10).map(f64::from).collect(),
             ret: 0.0,
+            rewards: vec![],
             terms: vec![],
             len: 10,
             terminated: true,

@@ -80,6 +80,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             e.spread.episodes,
             cilo::algo::eval::FAILED_BELOW
         );
+        if let Some(parts) = parts_line(&e) {
+            println!("{parts}");
+        }
         let mut sorted = e.returns.clone();
         sorted.sort_by(f64::total_cmp);
         if !sorted.is_empty() {
@@ -175,6 +178,48 @@ fn labels(args: &Args) -> anyhow::Result<()> {
         per_dim(&r.pi_mae_per_dim)
     );
     Ok(())
+}
+
+/// The return by part of the episode, for the expert's episodes, pi's that went wrong and pi's
+/// others (each where there are any); None without parts.
+fn parts_line(e: &cilo::algo::Evaluation) -> Option<String> {
+    if e.parts.is_empty() {
+        return None;
+    }
+    let ranges: Vec<String> = e
+        .parts
+        .iter()
+        .map(|q| format!("{}-{}", q.from, q.to - 1))
+        .collect();
+    let side =
+        |name: String, pick: &dyn Fn(&cilo::algo::episode_parts::EpisodePart) -> Option<f64>| {
+            let cells: Option<Vec<String>> = e
+                .parts
+                .iter()
+                .map(|q| pick(q).map(|x| format!("{x:.1}")))
+                .collect();
+            cells.map(|c| format!("{name} {}", c.join(" | ")))
+        };
+    let failed = e.spread.failed;
+    let sides: Vec<String> = [
+        side("the expert's".to_string(), &|q| q.expert),
+        side(
+            format!("pi's {} under P {}", failed, cilo::algo::eval::FAILED_BELOW),
+            &|q| q.failed,
+        ),
+        side(
+            format!("pi's {} others", e.spread.episodes - failed),
+            &|q| q.others,
+        ),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    Some(format!(
+        "  return by part of the episode (steps {}), mean per episode: {}",
+        ranges.join(" | "),
+        sides.join("; ")
+    ))
 }
 
 /// Per-dimension figures on one line, three decimals each.
