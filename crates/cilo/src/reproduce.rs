@@ -164,6 +164,15 @@ pub fn reproduce(
     progress: impl FnMut(&str) + Send,
     on_iteration: impl FnMut(&str, &IterationMetrics) + Send,
 ) -> Result<Vec<ResultRow>, TrainError> {
+    if plan.seeds.is_empty() || plan.eval_episodes == 0 {
+        return Err(TrainError::file(
+            out,
+            format!(
+                "nothing to reproduce: seeds {}..{} and {} evaluation episodes; expected at least one seed and one episode",
+                plan.seeds.start, plan.seeds.end, plan.eval_episodes
+            ),
+        ));
+    }
     for task in &plan.tasks {
         task_overrides(plan, task)?;
     }
@@ -656,8 +665,10 @@ fn write_results(
             .join(", ")
     };
     let mut md = format!(
-        "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them.\n\n",
-        plan.preset
+        "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them. Seeds {} to {} of each task and method.\n\n",
+        plan.preset,
+        plan.seeds.start,
+        plan.seeds.end - 1
     );
     if !unfinished.is_empty() {
         md.push_str(&format!(
@@ -813,7 +824,8 @@ fn against_cilo(rows: &[ResultRow]) -> Vec<Option<AgainstCilo>> {
 }
 
 /// The part of `results.md` that says how sure each row is: each seed's P, the row's 95%
-/// interval, and where CILO stands against each other method of its task.
+/// interval, its median episode and its episodes under [`FAILED_BELOW`], and where CILO stands
+/// against each other method of its task.
 fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> String {
     let mut md = format!(
         "\n**How sure each row is.** A 95% interval of the row's P from a two-level bootstrap ({} draws, fixed seed): the seeds drawn with replacement, then each drawn seed's evaluation episodes. With 3 seeds it is a rough measure, not a test. Against the expert: above or below where the interval leaves out P 1.0, level where it holds it. The median episode and the episodes under P {} (all seeds' together) tell a row whose every episode is a little short from one where a few go wrong.\n\n| task | method | P of each seed | P, 95% interval | against the expert | median episode P | episodes under P {} |\n|---|---|---|---|---|---|---|\n",

@@ -293,6 +293,7 @@ fn runs_trained_two_at_a_time_are_the_runs_trained_one_by_one() {
     assert_eq!(figures(&rows_one), figures(&rows_two));
     let (a, b) = (checkpoints(&one), checkpoints(&two));
     assert!(a.len() >= 8, "{} checkpoint files", a.len());
+    assert_eq!(a.len(), b.len());
     for ((name_a, bytes_a), (name_b, bytes_b)) in a.iter().zip(&b) {
         assert_eq!(name_a, name_b);
         assert!(
@@ -508,6 +509,26 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     assert_eq!(rows_parts.len(), 1);
     assert_eq!(rows_parts[0].seeds, 2);
     assert_eq!(rows_parts[0].p_seeds, rows_together[0].p_seeds);
+    // The table names its seeds, and every row of results.csv has the header's columns.
+    let md = std::fs::read_to_string(parts.join("results.md")).unwrap();
+    assert!(md.contains("Seeds 0 to 1 of each task and method."), "{md}");
+    let csv = std::fs::read_to_string(parts.join("results.csv")).unwrap();
+    let columns = |line: &str| line.split(',').count();
+    let mut lines = csv.lines();
+    let header = columns(lines.next().unwrap());
+    assert!(header >= 26, "{csv}");
+    for line in lines {
+        assert_eq!(columns(line), header, "{csv}");
+    }
+    // No seed, or no evaluation episode, is an error, not an empty table.
+    let mut none = with(0..2);
+    none.seeds = 2..2;
+    let e = reproduce(&none, &parts, |_| {}, |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("seeds 2..2"), "{e}");
+    let mut none = with(0..2);
+    none.eval_episodes = 0;
+    let e = reproduce(&none, &parts, |_| {}, |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("0 evaluation episodes"), "{e}");
     let files = checkpoints(&together);
     assert!(files.len() >= 4, "{} checkpoint files", files.len());
     assert_eq!(checkpoints(&parts), files);

@@ -50,7 +50,16 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     assert!(e.len_mean > 0.0 && e.terminated <= 20);
     // The typical episode and the failed ones; where in the episode the return is earned,
     // parts that add up to each side's mean return (the demo's expert: its own file's rewards).
-    assert!(e.spread.episodes == 20 && e.spread.failed <= 20);
+    let refs = e.references;
+    let failed = e
+        .returns
+        .iter()
+        .filter(|&&r| {
+            cilo::algo::steps::performance(r, refs.expert, refs.random)
+                < cilo::algo::eval::FAILED_BELOW
+        })
+        .count();
+    assert_eq!((e.spread.episodes, e.spread.failed), (20, failed));
     assert!(e.spread.p_median.is_finite());
     assert_eq!(e.parts.len(), 3);
     assert_eq!((e.parts[0].from, e.parts[2].to), (0, 1000));

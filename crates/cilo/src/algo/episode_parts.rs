@@ -23,7 +23,7 @@ pub struct EpisodePart {
     pub failed: Option<f64>,
     /// pi's other episodes (None: there are none).
     pub others: Option<f64>,
-    /// The expert's episodes (None: its file holds no rewards).
+    /// The expert's episodes (None: its file holds no rewards, or no episode).
     pub expert: Option<f64>,
 }
 

@@ -94,16 +94,10 @@ impl EpisodeSpread {
     pub fn of(p: &[f64]) -> Self {
         let mut sorted = p.to_vec();
         sorted.sort_by(f64::total_cmp);
-        let n = sorted.len();
-        let p_median = match n {
-            0 => f64::NAN,
-            _ if n % 2 == 1 => sorted[n / 2],
-            _ => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
-        };
         EpisodeSpread {
-            p_median,
+            p_median: median(&sorted),
             failed: sorted.iter().filter(|&&x| x < FAILED_BELOW).count(),
-            episodes: n,
+            episodes: sorted.len(),
         }
     }
 }
@@ -135,6 +129,17 @@ impl DistanceSummary {
             median: quantile(&v, 0.5),
             p90: quantile(&v, 0.9),
         }
+    }
+}
+
+/// The median of `sorted` (ascending): its middle entry, or the mean of the middle two for an
+/// even count; NaN when empty.
+pub fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => sorted[n / 2],
+        _ => 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]),
     }
 }
 

@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "  returns: min {:.1}, 10% {:.1}, median {:.1}, 90% {:.1}, max {:.1}",
                 at(0.0),
                 at(0.1),
-                at(0.5),
+                cilo::algo::eval::median(&sorted),
                 at(0.9),
                 at(1.0)
             );
