@@ -301,11 +301,13 @@ pub fn evaluate_at(
             .map(|&x| performance(x, refs.expert, refs.random))
             .collect()
     };
-    let (p_mean, p_std) = mean_std(&p(&returns));
-    let spread = EpisodeSpread::of(&p(&returns));
+    // Each episode's P, in episode order (as `eps`, which the parts pair it with).
+    let episode_p = p(&in_order);
+    let (p_mean, p_std) = mean_std(&episode_p);
+    let spread = EpisodeSpread::of(&episode_p);
     let limit = venv.envs()[0].max_episode_steps();
     let rewards: Vec<&[f64]> = eps.iter().map(|e| &e.rewards[..]).collect();
-    let parts = episode_parts(&rewards, &p(&returns), &expert, limit);
+    let parts = episode_parts(&rewards, &episode_p, &expert, limit);
     let (aer_mean, aer_std) = mean_std(&returns);
     returns.sort_by(|x, y| y.total_cmp(x));
     let top = &returns[..returns.len().min(10)];
