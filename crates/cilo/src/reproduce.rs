@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
 use crate::algo::trainer::files;
-use crate::algo::{evaluate, TrainError, Trainer};
+use crate::algo::{evaluate, evaluate_ensemble, TrainError, Trainer};
 use crate::config::{Config, ConfigError, Method};
 use crate::data::{Dataset, Layout};
 use crate::run::machine::Machine;
@@ -117,6 +117,18 @@ pub struct ResultRow {
     pub peak_runs_in_process: usize,
     /// Iterations of these seeds that recorded their memory, of all their iterations.
     pub peak_iterations: (usize, usize),
+    /// The seeds' best checkpoints acting as one policy, with the mean of their actions, on the
+    /// first seed's evaluation episodes (None with one seed).
+    pub ensemble: Option<EnsembleFigures>,
+}
+
+/// How the seeds of a row do as one ensemble ([`crate::algo::evaluate_ensemble`]).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EnsembleFigures {
+    /// Mean P over the episodes.
+    pub p_mean: f64,
+    /// The episodes' spread: the median episode and those that went wrong.
+    pub spread: EpisodeSpread,
 }
 
 impl ResultRow {
@@ -445,6 +457,32 @@ fn table_group(
         ));
         evals.push(e);
     }
+    let ensemble = match group.runs.split_first() {
+        Some((first, rest)) if !rest.is_empty() => {
+            let members: Vec<&Path> = rest.iter().map(|r| r.dir.as_path()).collect();
+            let e = evaluate_ensemble(
+                &first.dir,
+                &members,
+                "best",
+                plan.eval_episodes,
+                plan.threads,
+            )?;
+            say(&format!(
+                "{} {}: the {} seeds as one ensemble, P {:.3} ({} of {} episodes under P {FAILED_BELOW})",
+                group.task,
+                group.method,
+                group.runs.len(),
+                e.p_mean,
+                e.spread.failed,
+                e.spread.episodes
+            ));
+            Some(EnsembleFigures {
+                p_mean: e.p_mean,
+                spread: e.spread,
+            })
+        }
+        _ => None,
+    };
     let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
     let episode_p: Vec<Vec<f64>> = evals
         .iter()
@@ -491,6 +529,7 @@ fn table_group(
         peak_mb: memory.peak_mb,
         peak_runs_in_process: memory.runs_in_process,
         peak_iterations: (memory.measured, memory.iterations),
+        ensemble,
     };
     let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
     let mean_curve = (0..len)
@@ -653,7 +692,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,ensemble_episode_median,ensemble_episodes_failed\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -706,8 +745,14 @@ fn write_results(
         let vs_cells = vs.map_or(",,".to_string(), |c| {
             format!("{:.4},{:.4},{:.4}", c.diff, c.interval.lo, c.interval.hi)
         });
+        let ensemble_cells = r.ensemble.map_or(",,".to_string(), |e| {
+            format!(
+                "{:.4},{:.4},{}",
+                e.p_mean, e.spread.p_median, e.spread.failed
+            )
+        });
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -741,7 +786,8 @@ fn write_results(
             vs_cells,
             spread.p_median,
             spread.failed,
-            spread.episodes
+            spread.episodes,
+            ensemble_cells
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -763,6 +809,7 @@ fn write_results(
         ));
     }
     md.push_str(&uncertainty_section(rows, &against));
+    md.push_str(&ensemble_section(rows));
     let w = |name: &str, text: &str| {
         crate::run::atomic::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| TrainError::file(out, e))
@@ -879,6 +926,35 @@ fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> S
     md
 }
 
+/// The part of `results.md` that says how each row's seeds do as one ensemble; empty when no
+/// row has two seeds.
+fn ensemble_section(rows: &[ResultRow]) -> String {
+    let with: Vec<(&ResultRow, &EnsembleFigures)> = rows
+        .iter()
+        .filter_map(|r| r.ensemble.as_ref().map(|e| (r, e)))
+        .collect();
+    if with.is_empty() {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n**The seeds as one policy.** Each row's best checkpoints acting together, with the mean of their actions at every state, on the first seed's evaluation episodes: one policy that cost all the seeds' training, so not a row of the table above. Where it scores above the seeds' mean, their episodes go wrong in different places.\n\n| task | method | seeds | P of the seeds (mean) | P of the ensemble | median episode P | episodes under P {FAILED_BELOW} |\n|---|---|---|---|---|---|---|\n"
+    );
+    for (r, e) in with {
+        md.push_str(&format!(
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} of {} |\n",
+            r.task,
+            r.method,
+            r.seeds,
+            r.p_mean,
+            e.p_mean,
+            e.spread.p_median,
+            e.spread.failed,
+            e.spread.episodes
+        ));
+    }
+    md
+}
+
 /// What the rows of some runs' `metrics.csv` say of their memory.
 #[derive(Debug)]
 struct Memory {
@@ -962,6 +1038,7 @@ mod tests {
             peak_mb,
             peak_runs_in_process: runs,
             peak_iterations: (measured, all),
+            ensemble: None,
         }
     }
 

@@ -492,8 +492,11 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     let together = tmp.path().join("together");
     let parts = tmp.path().join("parts");
     let rows_together = reproduce(&with(0..2), &together, |_| {}, |_, _| {}).unwrap();
-    // Seed 1 alone first: seed 0 is not trained.
-    reproduce(&with(1..2), &parts, |_| {}, |_, _| {}).unwrap();
+    // Seed 1 alone first: seed 0 is not trained. One seed makes no ensemble.
+    let alone = reproduce(&with(1..2), &parts, |_| {}, |_, _| {}).unwrap();
+    assert!(alone[0].ensemble.is_none());
+    let md = std::fs::read_to_string(parts.join("results.md")).unwrap();
+    assert!(!md.contains("The seeds as one policy"), "{md}");
     let seed_dir = |out: &std::path::Path, seed: u64| {
         out.join("runs")
             .join(DEMO_ENV)
@@ -509,14 +512,29 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     assert_eq!(rows_parts.len(), 1);
     assert_eq!(rows_parts[0].seeds, 2);
     assert_eq!(rows_parts[0].p_seeds, rows_together[0].p_seeds);
+    // Two seeds also act as one ensemble, the same whichever way they were trained.
+    let (a, b) = (
+        rows_parts[0].ensemble.unwrap(),
+        rows_together[0].ensemble.unwrap(),
+    );
+    assert_eq!(a.p_mean, b.p_mean);
+    assert!(a.p_mean.is_finite() && a.spread.episodes == 2, "{a:?}");
     // The table names its seeds, and every row of results.csv has the header's columns.
     let md = std::fs::read_to_string(parts.join("results.md")).unwrap();
     assert!(md.contains("Seeds 0 to 1 of each task and method."), "{md}");
+    assert!(md.contains("The seeds as one policy"), "{md}");
     let csv = std::fs::read_to_string(parts.join("results.csv")).unwrap();
     let columns = |line: &str| line.split(',').count();
     let mut lines = csv.lines();
     let header = columns(lines.next().unwrap());
-    assert!(header >= 26, "{csv}");
+    assert!(header >= 29 && csv.starts_with("task,"), "{csv}");
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with(",p_ensemble,ensemble_episode_median,ensemble_episodes_failed"),
+        "{csv}"
+    );
     for line in lines {
         assert_eq!(columns(line), header, "{csv}");
     }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use cilo::algo::{evaluate, evaluate_at, label_report, Trainer};
+use cilo::algo::{evaluate, evaluate_at, evaluate_ensemble, label_report, Trainer};
 use cilo::config::Config;
 use cilo::data::{collect_random, Dataset};
 use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
@@ -136,6 +136,37 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         "distance from the expert's states: broken {:?}, learned {:?}",
         b.state_distance,
         e.state_distance
+    );
+    // An ensemble acts with the mean of its policies' actions: a policy with itself is that
+    // policy (the mean of two equal actions is the action, exactly); with the broken one it is
+    // neither (its actions and states differ from both; the pendulum may stay up either way).
+    // The episodes are the first run's in both.
+    let (good, bad) = (tmp.path().join("cilo"), tmp.path().join("broken"));
+    let twice = evaluate_ensemble(&good, &[good.as_path()], "best", 20, 2).unwrap();
+    assert_eq!(twice.returns, e.returns);
+    assert_eq!(twice.action_rms, e.action_rms);
+    assert_eq!(twice.members, vec![good.display().to_string()]);
+    assert!(e.members.is_empty());
+    let mixed = evaluate_ensemble(&good, &[bad.as_path()], "best", 20, 2).unwrap();
+    assert_ne!(mixed.action_rms, e.action_rms);
+    assert_ne!(mixed.action_rms, b.action_rms);
+    assert_ne!(mixed.state_distance, e.state_distance);
+    // A member of another task is refused, naming its configuration and the field.
+    let other = tmp.path().join("other");
+    std::fs::create_dir_all(other.join("checkpoints")).unwrap();
+    for f in ["expert.npz", "random.npz"] {
+        std::fs::copy(bad.join(f), other.join(f)).unwrap();
+    }
+    let cfg = std::fs::read_to_string(bad.join("config.toml")).unwrap();
+    let env_line = cfg.lines().find(|l| l.starts_with("env = ")).unwrap();
+    let cfg = cfg.replace(env_line, "env = \"Hopper-v5\"");
+    std::fs::write(other.join("config.toml"), cfg).unwrap();
+    let err = evaluate_ensemble(&good, &[other.as_path()], "best", 20, 2)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("other/config.toml") && err.contains("`env` is \"Hopper-v5\""),
+        "{err}"
     );
 }
 

@@ -71,6 +71,9 @@ pub struct Evaluation {
     /// The same of each expert state to the nearest state of the expert's other episodes: how
     /// far apart the expert's own episodes are (`None` with a single episode).
     pub expert_state_distance: Option<DistanceSummary>,
+    /// The other runs whose policies acted with this one as an ensemble (the mean of their
+    /// actions, [`evaluate_ensemble`]); empty for a policy alone.
+    pub members: Vec<String>,
 }
 
 /// Episodes scoring a P under this went wrong (a fall, a stall, a launch that failed), not
@@ -228,12 +231,75 @@ pub fn evaluate_at(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
+    evaluate_with(dir, &[], which, episodes, threads, precision)
+}
+
+/// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
+/// actions of the run in `dir`'s pi and of the pis of the runs in `members` (each with its own
+/// run's state normaliser, from the same `which` checkpoint). The episodes, references and
+/// expert are `dir`'s, so the figures compare with `evaluate(dir, ..)`'s on the same episodes.
+/// Every member must be a run of `dir`'s environment.
+pub fn evaluate_ensemble(
+    dir: &Path,
+    members: &[&Path],
+    which: &str,
+    episodes: usize,
+    threads: usize,
+) -> Result<Evaluation, TrainError> {
+    evaluate_with(dir, members, which, episodes, threads, None)
+}
+
+/// One policy of an ensemble: its network and the normaliser of its run's states.
+struct Member {
+    pi: crate::nn::Model<f32>,
+    norm: Normaliser,
+}
+
+/// Loads the `which` checkpoint of the run in `member` as an ensemble member beside a policy of
+/// `env`, or an error naming the member and what differs.
+fn load_member(
+    member: &Path,
+    env: &str,
+    which: &str,
+    d: usize,
+    a: usize,
+) -> Result<Member, TrainError> {
+    let (cfg, _, _, _) = open_run(member)?;
+    if cfg.env != env {
+        return Err(TrainError::Corrupt(format!(
+            "{}: `env` is \"{}\", but an ensemble's members must all be runs of \"{env}\"",
+            member.join(files::CONFIG).display(),
+            cfg.env
+        )));
+    }
+    let mut pi = build_policy(&cfg, d, a)?;
+    let (norm, _) = state::load_policy(&checkpoint_dir(member, which)?, &mut pi, d)?;
+    Ok(Member { pi, norm })
+}
+
+fn evaluate_with(
+    dir: &Path,
+    member_dirs: &[&Path],
+    which: &str,
+    episodes: usize,
+    threads: usize,
+    precision: Option<Precision>,
+) -> Result<Evaluation, TrainError> {
     let (cfg, expert, _, refs) = open_run(dir)?;
     let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
     let mut pi = build_policy(&cfg, d, a)?;
     let (norm, progress) = state::load_policy(&ckpt, &mut pi, d)?;
+    let mut members = member_dirs
+        .iter()
+        .map(|m| load_member(m, &cfg.env, which, d, a))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !members.is_empty() && precision.is_some() {
+        return Err(TrainError::Corrupt(
+            "an ensemble is evaluated with its weights as trained (f32), not through the low-latency predictor".into(),
+        ));
+    }
     let pi = &mut pi;
     // One thread: the environments' workers need the other core between calls.
     let mut fast = match precision {
@@ -248,12 +314,25 @@ pub fn evaluate_at(
             let x = norm.apply_f64(obs);
             let policy = |e: NnError| RolloutError::Policy(e.to_string());
             match fast.as_mut() {
-                None => Ok(pi
-                    .predict(&x)
-                    .map_err(policy)?
-                    .iter()
-                    .map(|&v| f64::from(v))
-                    .collect()),
+                None => {
+                    let mut sum: Vec<f64> = pi
+                        .predict(&x)
+                        .map_err(policy)?
+                        .iter()
+                        .map(|&v| f64::from(v))
+                        .collect();
+                    if members.is_empty() {
+                        return Ok(sum);
+                    }
+                    for m in members.iter_mut() {
+                        let y = m.pi.predict(&m.norm.apply_f64(obs)).map_err(policy)?;
+                        for (s, &v) in sum.iter_mut().zip(y.iter()) {
+                            *s += f64::from(v);
+                        }
+                    }
+                    let k = (members.len() + 1) as f64;
+                    Ok(sum.into_iter().map(|s| s / k).collect())
+                }
                 Some(f) => {
                     let mut out = Vec::with_capacity(x.len() / d * a);
                     for row in x.chunks_exact(d) {
@@ -340,6 +419,10 @@ pub fn evaluate_at(
         .to_string(),
         state_distance,
         expert_state_distance,
+        members: member_dirs
+            .iter()
+            .map(|m| m.display().to_string())
+            .collect(),
     })
 }
 

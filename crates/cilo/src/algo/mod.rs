@@ -15,7 +15,7 @@ pub mod trainer;
 pub mod transitions;
 
 pub use amend::{amend_run, FIXED_ON_RESUME};
-pub use eval::{evaluate, evaluate_at, Evaluation};
+pub use eval::{evaluate, evaluate_at, evaluate_ensemble, Evaluation};
 pub use labels::{label_report, LabelReport};
 pub use trainer::{rng_for, References, Trainer};
 

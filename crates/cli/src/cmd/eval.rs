@@ -28,8 +28,14 @@ pub struct Args {
     /// Instead of rolling pi out: how well the checkpoint's inverse model M labels the run's
     /// expert transitions (mean absolute errors against the expert's actions, at the action
     /// bounds and inside, at the episodes' launch and after).
-    #[arg(long, conflicts_with_all = ["episodes", "precision"])]
+    #[arg(long, conflicts_with_all = ["episodes", "precision", "ensemble"])]
     labels: bool,
+    /// Other runs of the same task whose policies act together with this one's: at every state
+    /// the mean of their actions (each run's own state normaliser, the same `--checkpoint`).
+    /// The episodes and the references are DIR's, so the figures compare with DIR's alone.
+    /// Repeat it, or give several separated by commas.
+    #[arg(long, value_name = "RUN_DIR", value_delimiter = ',')]
+    ensemble: Vec<PathBuf>,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -47,13 +53,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "f32" => None,
         name => Some(name.parse::<cilo::nn::Precision>()?),
     };
-    let e = cilo::algo::evaluate_at(
-        &args.dir,
-        &args.checkpoint,
-        args.episodes,
-        threads,
-        precision,
-    )?;
+    anyhow::ensure!(
+        args.ensemble.is_empty() || precision.is_none(),
+        "--ensemble evaluates the policies with their weights as trained: leave --precision at f32"
+    );
+    let e = if args.ensemble.is_empty() {
+        cilo::algo::evaluate_at(
+            &args.dir,
+            &args.checkpoint,
+            args.episodes,
+            threads,
+            precision,
+        )?
+    } else {
+        let members: Vec<&std::path::Path> = args.ensemble.iter().map(|p| p.as_path()).collect();
+        cilo::algo::evaluate_ensemble(
+            &args.dir,
+            &members,
+            &args.checkpoint,
+            args.episodes,
+            threads,
+        )?
+    };
     if args.json {
         println!("{}", json!(e));
     } else {
@@ -61,6 +82,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{} checkpoint (after {} iterations), {} episodes, {} weights:",
             e.checkpoint, e.iteration, e.episodes, e.precision
         );
+        if !e.members.is_empty() {
+            println!(
+                "  an ensemble of {} policies, acting with the mean of their actions: this run's and {}",
+                e.members.len() + 1,
+                e.members.join(", ")
+            );
+        }
         println!(
             "  P   {:.4} +- {:.4}   AER {:.2} +- {:.2}",
             e.p_mean, e.p_std, e.aer_mean, e.aer_std
