@@ -127,6 +127,8 @@ pub struct ResultRow {
 pub struct EnsembleFigures {
     /// Mean P over the episodes.
     pub p_mean: f64,
+    /// The first seed's best checkpoint alone on the same episodes (its row's P of that seed).
+    pub p_first_seed: f64,
     /// The episodes' spread: the median episode and those that went wrong.
     pub spread: EpisodeSpread,
 }
@@ -457,6 +459,7 @@ fn table_group(
         ));
         evals.push(e);
     }
+    // After the seeds' own evaluations: the first seed's is the ensemble's comparison.
     let ensemble = match group.runs.split_first() {
         Some((first, rest)) if !rest.is_empty() => {
             let members: Vec<&Path> = rest.iter().map(|r| r.dir.as_path()).collect();
@@ -478,6 +481,7 @@ fn table_group(
             ));
             Some(EnsembleFigures {
                 p_mean: e.p_mean,
+                p_first_seed: evals[0].p_mean,
                 spread: e.spread,
             })
         }
@@ -692,7 +696,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,ensemble_episode_median,ensemble_episodes_failed\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -745,10 +749,10 @@ fn write_results(
         let vs_cells = vs.map_or(",,".to_string(), |c| {
             format!("{:.4},{:.4},{:.4}", c.diff, c.interval.lo, c.interval.hi)
         });
-        let ensemble_cells = r.ensemble.map_or(",,".to_string(), |e| {
+        let ensemble_cells = r.ensemble.map_or(",,,,".to_string(), |e| {
             format!(
-                "{:.4},{:.4},{}",
-                e.p_mean, e.spread.p_median, e.spread.failed
+                "{:.4},{:.4},{},{},{:.4}",
+                e.p_mean, e.spread.p_median, e.spread.failed, e.spread.episodes, e.p_first_seed
             )
         });
         csv.push_str(&format!(
@@ -937,7 +941,7 @@ fn ensemble_section(rows: &[ResultRow]) -> String {
         return String::new();
     }
     let mut md = format!(
-        "\n**The seeds as one policy.** Each row's best checkpoints acting together, with the mean of their actions at every state, on the first seed's evaluation episodes: one policy that cost all the seeds' training, so not a row of the table above. Where it scores above the seeds' mean, their episodes go wrong in different places.\n\n| task | method | seeds | P of the seeds (mean) | P of the ensemble | median episode P | episodes under P {FAILED_BELOW} |\n|---|---|---|---|---|---|---|\n"
+        "\n**The seeds as one policy.** Each row's best checkpoints acting together, with the mean of the actions each would take at every state, on the first seed's evaluation episodes, next to the first seed alone on those same episodes: one policy that cost all the seeds' training, so not a row of the table above. Above the first seed alone, the seeds' errors partly cancel; averaging also shrinks the actions, which can cost a gait as well as steady it.\n\n| task | method | seeds | P of the first seed alone | P of the ensemble | median episode P | episodes under P {FAILED_BELOW} |\n|---|---|---|---|---|---|---|\n"
     );
     for (r, e) in with {
         md.push_str(&format!(
@@ -945,7 +949,7 @@ fn ensemble_section(rows: &[ResultRow]) -> String {
             r.task,
             r.method,
             r.seeds,
-            r.p_mean,
+            e.p_first_seed,
             e.p_mean,
             e.spread.p_median,
             e.spread.failed,

@@ -532,12 +532,27 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
         csv.lines()
             .next()
             .unwrap()
-            .ends_with(",p_ensemble,ensemble_episode_median,ensemble_episodes_failed"),
+            .ends_with(",p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed"),
         "{csv}"
     );
     for line in lines {
         assert_eq!(columns(line), header, "{csv}");
     }
+    // The row's last five cells are its ensemble's figures and its first seed alone.
+    let cells: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    let tail: Vec<f64> = cells[cells.len() - 5..]
+        .iter()
+        .map(|c| c.parse().unwrap())
+        .collect();
+    let first_alone = rows_parts[0].p_seeds[0];
+    assert!((tail[0] - a.p_mean).abs() < 1e-4, "{csv}");
+    assert!((tail[1] - a.spread.p_median).abs() < 1e-4, "{csv}");
+    assert_eq!(tail[2], a.spread.failed as f64);
+    assert_eq!(tail[3], a.spread.episodes as f64);
+    assert!(
+        (tail[4] - first_alone).abs() < 1e-4 && a.p_first_seed == first_alone,
+        "{csv}"
+    );
     // No seed, or no evaluation episode, is an error, not an empty table.
     let mut none = with(0..2);
     none.seeds = 2..2;

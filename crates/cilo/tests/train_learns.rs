@@ -145,7 +145,9 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     let twice = evaluate_ensemble(&good, &[good.as_path()], "best", 20, 2).unwrap();
     assert_eq!(twice.returns, e.returns);
     assert_eq!(twice.action_rms, e.action_rms);
-    assert_eq!(twice.members, vec![good.display().to_string()]);
+    assert_eq!(twice.members.len(), 1);
+    assert_eq!(twice.members[0].dir, good.display().to_string());
+    assert_eq!(twice.members[0].iteration, e.iteration);
     assert!(e.members.is_empty());
     let mixed = evaluate_ensemble(&good, &[bad.as_path()], "best", 20, 2).unwrap();
     assert_ne!(mixed.action_rms, e.action_rms);
@@ -154,9 +156,6 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     // A member of another task is refused, naming its configuration and the field.
     let other = tmp.path().join("other");
     std::fs::create_dir_all(other.join("checkpoints")).unwrap();
-    for f in ["expert.npz", "random.npz"] {
-        std::fs::copy(bad.join(f), other.join(f)).unwrap();
-    }
     let cfg = std::fs::read_to_string(bad.join("config.toml")).unwrap();
     let env_line = cfg.lines().find(|l| l.starts_with("env = ")).unwrap();
     let cfg = cfg.replace(env_line, "env = \"Hopper-v5\"");

@@ -9,10 +9,10 @@ use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::state_distance;
 use super::steps::{mean_std, performance};
-use super::trainer::{build_policy, files, open_run, References};
+use super::trainer::{build_policy, files, open_run, read_run_config, References};
 use super::transitions::Normaliser;
 use super::TrainError;
-use crate::nn::{FastPredictor, Network, NnError, Precision};
+use crate::nn::{FastPredictor, Model, Network, NnError, Precision};
 use envs::VecEnv;
 
 /// What `cilo eval` reports.
@@ -73,7 +73,16 @@ pub struct Evaluation {
     pub expert_state_distance: Option<DistanceSummary>,
     /// The other runs whose policies acted with this one as an ensemble (the mean of their
     /// actions, [`evaluate_ensemble`]); empty for a policy alone.
-    pub members: Vec<String>,
+    pub members: Vec<MemberInfo>,
+}
+
+/// One other run of an ensemble that [`evaluate_ensemble`] evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MemberInfo {
+    /// The run directory.
+    pub dir: String,
+    /// The iteration its checkpoint was saved at (iterations completed).
+    pub iteration: usize,
 }
 
 /// Episodes scoring a P under this went wrong (a fall, a stall, a launch that failed), not
@@ -235,10 +244,11 @@ pub fn evaluate_at(
 }
 
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
-/// actions of the run in `dir`'s pi and of the pis of the runs in `members` (each with its own
-/// run's state normaliser, from the same `which` checkpoint). The episodes, references and
-/// expert are `dir`'s, so the figures compare with `evaluate(dir, ..)`'s on the same episodes.
-/// Every member must be a run of `dir`'s environment.
+/// actions that the pi of the run in `dir` and the pis of the runs in `members` would each take
+/// there (each through its own run's state normaliser, clipped to the action box, from the same
+/// `which` checkpoint). The episodes, references and expert are `dir`'s, so the figures compare
+/// with `evaluate(dir, ..)`'s on the same episodes. Every member must be a run of `dir`'s
+/// environment; a member given twice counts twice.
 pub fn evaluate_ensemble(
     dir: &Path,
     members: &[&Path],
@@ -250,21 +260,46 @@ pub fn evaluate_ensemble(
 }
 
 /// One policy of an ensemble: its network and the normaliser of its run's states.
-struct Member {
-    pi: crate::nn::Model<f32>,
-    norm: Normaliser,
+pub struct Member {
+    /// The policy.
+    pub pi: Model<f32>,
+    /// Its run's state normaliser.
+    pub norm: Normaliser,
+}
+
+/// The ensemble's actions for the observation rows `obs` (`(n, d)` row-major, raw units): the
+/// mean over `members` of each one's action for its own normalised rows, each clipped to
+/// `[low, high]` first, so that a member whose network output lies far outside the box counts
+/// as the action it would take.
+pub fn ensemble_actions(
+    members: &mut [Member],
+    obs: &[f64],
+    low: &[f64],
+    high: &[f64],
+) -> Result<Vec<f64>, NnError> {
+    let a = low.len();
+    let mut sum = vec![0.0; obs.len() / members.first().map_or(1, |m| m.norm.mean.len()) * a];
+    for m in members.iter_mut() {
+        let y = m.pi.predict(&m.norm.apply_f64(obs))?;
+        for (k, (s, &v)) in sum.iter_mut().zip(y.iter()).enumerate() {
+            *s += f64::from(v).clamp(low[k % a], high[k % a]);
+        }
+    }
+    let count = members.len().max(1) as f64;
+    Ok(sum.into_iter().map(|s| s / count).collect())
 }
 
 /// Loads the `which` checkpoint of the run in `member` as an ensemble member beside a policy of
-/// `env`, or an error naming the member and what differs.
+/// `env` with `d` observation and `a` action dimensions, or an error naming the member and what
+/// differs; with the iteration it was saved at.
 fn load_member(
     member: &Path,
     env: &str,
     which: &str,
     d: usize,
     a: usize,
-) -> Result<Member, TrainError> {
-    let (cfg, _, _, _) = open_run(member)?;
+) -> Result<(Member, MemberInfo), TrainError> {
+    let cfg = read_run_config(member)?;
     if cfg.env != env {
         return Err(TrainError::Corrupt(format!(
             "{}: `env` is \"{}\", but an ensemble's members must all be runs of \"{env}\"",
@@ -273,10 +308,17 @@ fn load_member(
         )));
     }
     let mut pi = build_policy(&cfg, d, a)?;
-    let (norm, _) = state::load_policy(&checkpoint_dir(member, which)?, &mut pi, d)?;
-    Ok(Member { pi, norm })
+    let (norm, progress) = state::load_policy(&checkpoint_dir(member, which)?, &mut pi, d)?;
+    let info = MemberInfo {
+        dir: member.display().to_string(),
+        iteration: progress.iteration,
+    };
+    Ok((Member { pi, norm }, info))
 }
 
+/// [`evaluate_at`] of the run in `dir` together with the runs in `member_dirs` as an ensemble
+/// (none: the policy alone, through the low-latency predictor in `precision` if given; with
+/// members, `precision` must be `None`).
 fn evaluate_with(
     dir: &Path,
     member_dirs: &[&Path],
@@ -285,54 +327,51 @@ fn evaluate_with(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
+    debug_assert!(member_dirs.is_empty() || precision.is_none());
     let (cfg, expert, _, refs) = open_run(dir)?;
     let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
+    let (low, high) = {
+        let s = venv.action_space();
+        (s.low.clone(), s.high.clone())
+    };
     let mut pi = build_policy(&cfg, d, a)?;
     let (norm, progress) = state::load_policy(&ckpt, &mut pi, d)?;
-    let mut members = member_dirs
-        .iter()
-        .map(|m| load_member(m, &cfg.env, which, d, a))
-        .collect::<Result<Vec<_>, _>>()?;
-    if !members.is_empty() && precision.is_some() {
-        return Err(TrainError::Corrupt(
-            "an ensemble is evaluated with its weights as trained (f32), not through the low-latency predictor".into(),
-        ));
-    }
-    let pi = &mut pi;
     // One thread: the environments' workers need the other core between calls.
     let mut fast = match precision {
         Some(p) => Some(FastPredictor::new(pi.network_mut(), p, 1)?),
         None => None,
     };
+    // DIR's pi is the ensemble's first member; alone, it is the whole of it.
+    let mut policies = vec![Member {
+        pi,
+        norm: norm.clone(),
+    }];
+    let mut infos = Vec::new();
+    for m in member_dirs {
+        let (member, info) = load_member(m, &cfg.env, which, d, a)?;
+        policies.push(member);
+        infos.push(info);
+    }
     let eps = rollout(
         &mut venv,
         episodes,
         cfg.seed.wrapping_add(1 << 40),
         |obs, _| {
-            let x = norm.apply_f64(obs);
             let policy = |e: NnError| RolloutError::Policy(e.to_string());
+            if policies.len() > 1 {
+                return ensemble_actions(&mut policies, obs, &low, &high).map_err(policy);
+            }
+            let x = norm.apply_f64(obs);
             match fast.as_mut() {
-                None => {
-                    let mut sum: Vec<f64> = pi
-                        .predict(&x)
-                        .map_err(policy)?
-                        .iter()
-                        .map(|&v| f64::from(v))
-                        .collect();
-                    if members.is_empty() {
-                        return Ok(sum);
-                    }
-                    for m in members.iter_mut() {
-                        let y = m.pi.predict(&m.norm.apply_f64(obs)).map_err(policy)?;
-                        for (s, &v) in sum.iter_mut().zip(y.iter()) {
-                            *s += f64::from(v);
-                        }
-                    }
-                    let k = (members.len() + 1) as f64;
-                    Ok(sum.into_iter().map(|s| s / k).collect())
-                }
+                None => Ok(policies[0]
+                    .pi
+                    .predict(&x)
+                    .map_err(policy)?
+                    .iter()
+                    .map(|&v| f64::from(v))
+                    .collect()),
                 Some(f) => {
                     let mut out = Vec::with_capacity(x.len() / d * a);
                     for row in x.chunks_exact(d) {
@@ -350,10 +389,6 @@ fn evaluate_with(
         None,
     )?;
     let reward_terms = term_summaries(&eps);
-    let (low, high) = {
-        let s = venv.action_space();
-        (s.low.clone(), s.high.clone())
-    };
     let clipped: Vec<f64> = expert
         .actions
         .chunks_exact(a)
@@ -419,10 +454,7 @@ fn evaluate_with(
         .to_string(),
         state_distance,
         expert_state_distance,
-        members: member_dirs
-            .iter()
-            .map(|m| m.display().to_string())
-            .collect(),
+        members: infos,
     })
 }
 
@@ -505,6 +537,73 @@ mod tests {
         assert_eq!((s.failed, s.episodes), (1, 4));
         let none = EpisodeSpread::of(&[]);
         assert!(none.p_median.is_nan() && none.failed == 0 && none.episodes == 0);
+    }
+
+    /// A small policy of `d` inputs and `a` outputs, initialised from `seed`.
+    fn tiny(d: usize, a: usize, seed: u64) -> Model<f32> {
+        let net = crate::nn::NetConfig::policy(d, a)
+            .with_hidden(8)
+            .with_seed(seed);
+        Model::new(net, crate::nn::TrainConfig::new(crate::nn::Loss::Mse, 1e-3)).unwrap()
+    }
+
+    #[test]
+    fn an_ensemble_acts_with_the_mean_of_its_members_clipped_actions() {
+        let (d, a) = (3, 2);
+        let norms = [
+            Normaliser {
+                mean: vec![0.0, 1.0, -2.0],
+                std: vec![1.0, 0.5, 4.0],
+            },
+            Normaliser {
+                mean: vec![3.0, -1.0, 0.5],
+                std: vec![2.0, 3.0, 0.25],
+            },
+        ];
+        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
+        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
+        // Each member alone, through its own normaliser, clipped.
+        let alone: Vec<Vec<f64>> = norms
+            .iter()
+            .enumerate()
+            .map(|(k, n)| {
+                let mut pi = tiny(d, a, 10 + k as u64);
+                let y = pi.predict(&n.apply_f64(&obs)).unwrap().to_vec();
+                y.iter()
+                    .enumerate()
+                    .map(|(i, &v)| f64::from(v).clamp(low[i % a], high[i % a]))
+                    .collect()
+            })
+            .collect();
+        assert_ne!(alone[0], alone[1]);
+        // The first bound is narrower than some raw output, so the clip is exercised.
+        let raw = tiny(d, a, 10)
+            .predict(&norms[0].apply_f64(&obs))
+            .unwrap()
+            .to_vec();
+        assert!(raw.iter().step_by(a).any(|v| v.abs() > 0.05), "{raw:?}");
+        let mut members: Vec<Member> = norms
+            .iter()
+            .enumerate()
+            .map(|(k, n)| Member {
+                pi: tiny(d, a, 10 + k as u64),
+                norm: n.clone(),
+            })
+            .collect();
+        let mean = ensemble_actions(&mut members, &obs, &low, &high).unwrap();
+        assert_eq!(mean.len(), 2 * a);
+        for (i, m) in mean.iter().enumerate() {
+            assert!(
+                (m - (alone[0][i] + alone[1][i]) / 2.0).abs() < 1e-12,
+                "{mean:?} against {alone:?}"
+            );
+        }
+        // Outputs outside the narrow first bound count as the bound: the first column's mean
+        // stays within it.
+        assert!(mean.iter().step_by(a).all(|m| m.abs() <= 0.05));
+        // One member is that member alone.
+        let one = ensemble_actions(&mut members[..1], &obs, &low, &high).unwrap();
+        assert_eq!(one, alone[0]);
     }
 
     #[test]

@@ -399,12 +399,17 @@ impl Trainer {
     }
 }
 
+/// The configuration of the run in `dir` (its `config.toml`), and nothing else of the run.
+pub fn read_run_config(dir: &Path) -> Result<Config, TrainError> {
+    let cfg_path = dir.join(files::CONFIG);
+    let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
+    Ok(Config::from_toml(&text, &cfg_path.display().to_string())?)
+}
+
 /// What a run directory holds besides its checkpoints: the resolved configuration, the expert
 /// and random data, and P's references.
 pub fn open_run(dir: &Path) -> Result<(Config, Dataset, Dataset, References), TrainError> {
-    let cfg_path = dir.join(files::CONFIG);
-    let text = std::fs::read_to_string(&cfg_path).map_err(|e| TrainError::file(&cfg_path, e))?;
-    let cfg = Config::from_toml(&text, &cfg_path.display().to_string())?;
+    let cfg = read_run_config(dir)?;
     let expert = Dataset::read(&dir.join(files::EXPERT))?;
     let random = Dataset::read(&dir.join(files::RANDOM))?;
     let refs = references(&expert, &random)?;

@@ -31,7 +31,8 @@ pub struct Args {
     #[arg(long, conflicts_with_all = ["episodes", "precision", "ensemble"])]
     labels: bool,
     /// Other runs of the same task whose policies act together with this one's: at every state
-    /// the mean of their actions (each run's own state normaliser, the same `--checkpoint`).
+    /// the mean of the actions each would take (through its own run's state normaliser, clipped
+    /// to the action box; the same `--checkpoint`). A run given twice counts twice.
     /// The episodes and the references are DIR's, so the figures compare with DIR's alone.
     /// Repeat it, or give several separated by commas.
     #[arg(long, value_name = "RUN_DIR", value_delimiter = ',')]
@@ -53,6 +54,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "f32" => None,
         name => Some(name.parse::<cilo::nn::Precision>()?),
     };
+    anyhow::ensure!(
+        args.ensemble.iter().all(|p| !p.as_os_str().is_empty()),
+        "--ensemble: an empty run directory in the list (a trailing or doubled comma?)"
+    );
     anyhow::ensure!(
         args.ensemble.is_empty() || precision.is_none(),
         "--ensemble evaluates the policies with their weights as trained: leave --precision at f32"
@@ -83,10 +88,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             e.checkpoint, e.iteration, e.episodes, e.precision
         );
         if !e.members.is_empty() {
+            let others: Vec<String> = e
+                .members
+                .iter()
+                .map(|m| format!("{} (after {} iterations)", m.dir, m.iteration))
+                .collect();
             println!(
-                "  an ensemble of {} policies, acting with the mean of their actions: this run's and {}",
+                "  an ensemble of {} policies, acting with the mean of their actions (each clipped to the action box): this run's and {}",
                 e.members.len() + 1,
-                e.members.join(", ")
+                others.join(", ")
             );
         }
         println!(
