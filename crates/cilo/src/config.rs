@@ -406,6 +406,11 @@ pub struct Config {
     /// the best if P over its rollout and these episodes together does. Training is unchanged.
     #[serde(default)]
     pub selection_episodes: usize,
+    /// Snapshots of pi kept (0, the default: none). With K > 0 the policies of the K iterations
+    /// with the highest rollout P are kept in `checkpoints/top/`, for `cilo eval --snapshots`,
+    /// which lets them act as one ensemble. Training is unchanged.
+    #[serde(default)]
+    pub snapshots: usize,
     /// Z-score the networks' inputs with statistics fixed before training.
     pub normalise_states: bool,
     /// The random pool.

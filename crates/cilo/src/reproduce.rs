@@ -24,7 +24,9 @@ use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
 pub mod intervals;
+pub mod snapshot_rows;
 use intervals::{difference_interval, Interval, Verdict};
+use snapshot_rows::SnapshotFigures;
 
 /// What to reproduce.
 #[derive(Debug, Clone)]
@@ -120,6 +122,9 @@ pub struct ResultRow {
     /// The seeds' best checkpoints acting as one policy, with the mean of their actions, on the
     /// first seed's evaluation episodes (None with one seed).
     pub ensemble: Option<EnsembleFigures>,
+    /// Each seed's snapshots (`snapshots = K`) as one policy, on its own evaluation episodes
+    /// (None when a seed kept none).
+    pub snapshots: Option<SnapshotFigures>,
 }
 
 /// How the seeds of a row do as one ensemble ([`crate::algo::evaluate_ensemble`]).
@@ -487,6 +492,23 @@ fn table_group(
         }
         _ => None,
     };
+    let kept: Vec<(usize, usize)> = group
+        .runs
+        .iter()
+        .map(|r| (r.cfg.snapshots, r.cfg.iterations))
+        .collect();
+    let snapshots = match snapshot_rows::common_k(&kept) {
+        Some(k) => {
+            let dirs: Vec<&Path> = group.runs.iter().map(|r| r.dir.as_path()).collect();
+            let s = snapshot_rows::evaluate_row(&dirs, k, plan.eval_episodes, plan.threads)?;
+            say(&format!(
+                "{} {}: each seed's {k} snapshots as one policy, P {:.3} ({} of {} episodes under P {FAILED_BELOW})",
+                group.task, group.method, s.p_mean, s.spread.failed, s.spread.episodes
+            ));
+            Some(s)
+        }
+        None => None,
+    };
     let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
     let episode_p: Vec<Vec<f64>> = evals
         .iter()
@@ -534,6 +556,7 @@ fn table_group(
         peak_runs_in_process: memory.runs_in_process,
         peak_iterations: (memory.measured, memory.iterations),
         ensemble,
+        snapshots,
     };
     let len = per_seed_curves.iter().map(Vec::len).min().unwrap_or(0);
     let mean_curve = (0..len)
@@ -696,7 +719,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -756,7 +779,7 @@ fn write_results(
             )
         });
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{},{}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -791,7 +814,8 @@ fn write_results(
             spread.p_median,
             spread.failed,
             spread.episodes,
-            ensemble_cells
+            ensemble_cells,
+            snapshot_rows::csv_cells(r)
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -814,6 +838,7 @@ fn write_results(
     }
     md.push_str(&uncertainty_section(rows, &against));
     md.push_str(&ensemble_section(rows));
+    md.push_str(&snapshot_rows::section(rows));
     let w = |name: &str, text: &str| {
         crate::run::atomic::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| TrainError::file(out, e))
@@ -1043,7 +1068,54 @@ mod tests {
             peak_runs_in_process: runs,
             peak_iterations: (measured, all),
             ensemble: None,
+            snapshots: None,
         }
+    }
+
+    #[test]
+    fn the_snapshots_section_tables_each_row_that_kept_them_and_cilo_against_the_others() {
+        let with = |method: &str, seeds: [f64; 2]| {
+            let mut r = row(1.0, 1, 1, 1);
+            r.method = method.into();
+            r.snapshots = (method != "bco").then(|| {
+                let episode_p: Vec<Vec<f64>> = seeds
+                    .iter()
+                    .map(|&c| (0..50).map(|i| c - 0.02 + 0.04 * i as f64 / 49.0).collect())
+                    .collect();
+                SnapshotFigures {
+                    k: 5,
+                    p_seeds: seeds.to_vec(),
+                    p_mean: (seeds[0] + seeds[1]) / 2.0,
+                    p_std: (seeds[0] - seeds[1]).abs() / 2.0,
+                    p_lo95: seeds[0].min(seeds[1]),
+                    p_hi95: seeds[0].max(seeds[1]),
+                    spread: EpisodeSpread::of(&episode_p.concat()),
+                    episode_p,
+                }
+            });
+            r
+        };
+        let rows = vec![
+            with("cilo", [0.97, 0.99]),
+            with("bc", [0.90, 0.92]),
+            with("bco", [0.5, 0.5]),
+        ];
+        let md = snapshot_rows::section(&rows);
+        assert!(md.contains("| Hopper-v5 | cilo | 3 | 5 | 1.000 +- 0.000 | 0.980 +- 0.010 | 0.970, 0.990 | [0.970, 0.990] |"), "{md}");
+        assert!(
+            md.contains("| Hopper-v5 | bc | +0.070 |") && md.contains("| ahead |"),
+            "{md}"
+        );
+        assert!(
+            !md.contains("| bco |"),
+            "a row without snapshots is left out: {md}"
+        );
+        assert_eq!(
+            snapshot_rows::csv_cells(&rows[0]),
+            "5,0.9800,0.0100,0.9700,0.9900"
+        );
+        assert_eq!(snapshot_rows::csv_cells(&rows[2]), ",,,,");
+        assert_eq!(snapshot_rows::section(&rows[2..]), "");
     }
 
     #[test]

@@ -487,6 +487,7 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     let with = |seeds: std::ops::Range<u64>| {
         let mut p = plan(expert.clone(), 2);
         p.seeds = seeds;
+        p.overrides.push("snapshots=2".into());
         p
     };
     let together = tmp.path().join("together");
@@ -532,15 +533,16 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
         csv.lines()
             .next()
             .unwrap()
-            .ends_with(",p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed"),
+            .ends_with(",p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95"),
         "{csv}"
     );
     for line in lines {
         assert_eq!(columns(line), header, "{csv}");
     }
-    // The row's last five cells are its ensemble's figures and its first seed alone.
+    // The row's last ten cells are its ensemble's figures, its first seed alone, and its
+    // seeds' snapshots.
     let cells: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
-    let tail: Vec<f64> = cells[cells.len() - 5..]
+    let tail: Vec<f64> = cells[cells.len() - 10..cells.len() - 5]
         .iter()
         .map(|c| c.parse().unwrap())
         .collect();
@@ -553,6 +555,18 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
         (tail[4] - first_alone).abs() < 1e-4 && a.p_first_seed == first_alone,
         "{csv}"
     );
+    // Each seed's two snapshots as one policy, the same whichever way the seeds were trained,
+    // on each seed's own episodes.
+    let (s, t) = (
+        rows_parts[0].snapshots.clone().unwrap(),
+        rows_together[0].snapshots.clone().unwrap(),
+    );
+    assert_eq!((s.k, &s.p_seeds), (2, &t.p_seeds));
+    assert_eq!(s.episode_p.iter().map(Vec::len).collect::<Vec<_>>(), [2, 2]);
+    assert_eq!(cells[cells.len() - 5], "2");
+    let p: f64 = cells[cells.len() - 4].parse().unwrap();
+    assert!((p - s.p_mean).abs() < 1e-4, "{csv}");
+    assert!(md.contains("Each run's snapshots as one policy"), "{md}");
     // No seed, or no evaluation episode, is an error, not an empty table.
     let mut none = with(0..2);
     none.seeds = 2..2;

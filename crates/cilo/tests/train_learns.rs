@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
-use cilo::algo::{evaluate, evaluate_at, evaluate_ensemble, label_report, Trainer};
+use cilo::algo::{
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, label_report, Trainer,
+};
 use cilo::config::Config;
 use cilo::data::{collect_random, Dataset};
 use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
@@ -302,6 +304,89 @@ fn fresh_selection_episodes_pick_the_best_checkpoint_without_changing_training()
     assert_eq!(e.iteration, at + 1);
     // Still deterministic: the same seed picks the same best.
     assert_eq!(train("again", 4).2, checked_best);
+}
+
+#[test]
+fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let train = |name: &str, snapshots: usize| {
+        let mut cfg = small_config(5);
+        cfg.snapshots = snapshots;
+        let dir = tmp.path().join(name);
+        let mut t = Trainer::create(cfg, &dir, &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run(|row| rows.push(row.clone())).unwrap();
+        (dir, rows, t.progress.top.clone())
+    };
+    let (plain, plain_rows, plain_top) = train("plain", 0);
+    let (kept, kept_rows, top) = train("kept", 2);
+    assert!(plain_top.is_empty());
+    let figures = |rows: &[cilo::run::metrics_log::IterationMetrics]| -> Vec<[f64; 3]> {
+        rows.iter()
+            .map(|r| [r.p_mean, r.pi_loss, r.env_steps as f64])
+            .collect()
+    };
+    assert_eq!(figures(&plain_rows), figures(&kept_rows));
+    for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
+        let a = std::fs::read(plain.join("checkpoints/last").join(file)).unwrap();
+        let b = std::fs::read(kept.join("checkpoints/last").join(file)).unwrap();
+        assert!(a == b, "{file} differs with snapshots");
+    }
+    // The two highest rollouts, the earlier first of equal ones, and only their folders.
+    let mut ranked: Vec<(f64, usize)> =
+        plain_rows.iter().map(|r| (r.p_mean, r.iteration)).collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    assert_eq!(top, ranked[..2].to_vec());
+    let mut folders: Vec<String> = std::fs::read_dir(kept.join("checkpoints/top"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    let mut named: Vec<String> = top.iter().map(|&(_, i)| format!("iter-{i:04}")).collect();
+    named.sort();
+    assert_eq!(folders, named);
+    // One snapshot is the best checkpoint (without selection episodes, the best rollout);
+    // two act as an ensemble of the two iterations, on the same episodes.
+    let best = evaluate(&kept, "best", 3, 1).unwrap();
+    let one = evaluate_snapshots(&kept, 1, 3, 1).unwrap();
+    assert_eq!(
+        (one.returns.clone(), one.iteration),
+        (best.returns, best.iteration)
+    );
+    assert!(one.members.is_empty());
+    let two = evaluate_snapshots(&kept, 2, 3, 1).unwrap();
+    assert_eq!(two.members.len(), 1);
+    assert_eq!(
+        two.members[0].checkpoint,
+        format!("top/iter-{:04}", top[1].1)
+    );
+    assert_eq!(two.members[0].iteration, top[1].1 + 1);
+    // What a run does not hold is refused, naming where it looked.
+    let err = evaluate_snapshots(&kept, 3, 3, 1).unwrap_err().to_string();
+    assert!(
+        err.contains("config.toml") && err.contains("`snapshots` is 2"),
+        "{err}"
+    );
+    let err = evaluate_snapshots(&plain, 1, 3, 1).unwrap_err().to_string();
+    assert!(err.contains("`snapshots` is 0"), "{err}");
+    assert!(evaluate_snapshots(&kept, 0, 3, 1).is_err());
+    // A run interrupted and resumed keeps the same snapshots.
+    let mut cfg = small_config(4);
+    cfg.snapshots = 2;
+    let resumed = resumes_exactly(&tmp.path().join("resume"), cfg, &["state.json"]);
+    let straight = resumed.parent().unwrap().join("straight");
+    let names = |d: &Path| cilo::algo::eval::snapshot_names(d, 2).unwrap();
+    assert_eq!(names(&resumed), names(&straight));
+    for n in names(&resumed) {
+        let a = std::fs::read(resumed.join("checkpoints").join(&n).join("pi.safetensors")).unwrap();
+        let b =
+            std::fs::read(straight.join("checkpoints").join(&n).join("pi.safetensors")).unwrap();
+        assert!(
+            a == b,
+            "{n} differs between the straight and the resumed run"
+        );
+    }
 }
 
 #[test]

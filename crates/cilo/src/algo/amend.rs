@@ -23,6 +23,7 @@ pub const FIXED_ON_RESUME: &[&str] = &[
     "d.depth",
     "d.arch",
     "d.expert_window",
+    "snapshots",
 ];
 
 /// Changes the settings of the run in `dir` from its next iteration on: `key=value` overrides

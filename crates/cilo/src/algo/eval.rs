@@ -81,6 +81,8 @@ pub struct Evaluation {
 pub struct MemberInfo {
     /// The run directory.
     pub dir: String,
+    /// Its checkpoint (`best`, `last`, or a snapshot's `top/iter-NNNN`).
+    pub checkpoint: String,
     /// The iteration its checkpoint was saved at (iterations completed).
     pub iteration: usize,
 }
@@ -240,7 +242,7 @@ pub fn evaluate_at(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    evaluate_with(dir, &[], which, episodes, threads, precision)
+    evaluate_with(dir, which, &[], episodes, threads, precision)
 }
 
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
@@ -256,7 +258,59 @@ pub fn evaluate_ensemble(
     episodes: usize,
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
-    evaluate_with(dir, members, which, episodes, threads, None)
+    let members: Vec<(&Path, &str)> = members.iter().map(|&m| (m, which)).collect();
+    evaluate_with(dir, which, &members, episodes, threads, None)
+}
+
+/// [`evaluate`] of the snapshots of the run in `dir` (kept with `snapshots = K` in its settings)
+/// as one ensemble: the pis of its `k` iterations with the highest rollout P, each through the
+/// run's state normaliser and clipped to the action box, act with the mean of their actions.
+/// The episodes are those of [`evaluate`], so the figures compare with its. With
+/// `selection_episodes` the `best` checkpoint is chosen on more episodes than the rollout, so
+/// the first snapshot need not be `best`.
+pub fn evaluate_snapshots(
+    dir: &Path,
+    k: usize,
+    episodes: usize,
+    threads: usize,
+) -> Result<Evaluation, TrainError> {
+    let names = snapshot_names(dir, k)?;
+    let members: Vec<(&Path, &str)> = names[1..].iter().map(|n| (dir, n.as_str())).collect();
+    evaluate_with(dir, &names[0], &members, episodes, threads, None)
+}
+
+/// The checkpoint names (`top/iter-NNNN`) of the `k` snapshots with the highest rollout P of the
+/// run in `dir`, highest first, or an error that says why there are not `k` of them.
+pub fn snapshot_names(dir: &Path, k: usize) -> Result<Vec<String>, TrainError> {
+    let config = dir.join(files::CONFIG);
+    let cfg = read_run_config(dir)?;
+    if k == 0 {
+        return Err(TrainError::Corrupt(
+            "asked for 0 snapshots: an ensemble needs at least one".into(),
+        ));
+    }
+    if cfg.snapshots < k {
+        return Err(TrainError::Corrupt(format!(
+            "{}: `snapshots` is {}, so the run keeps at most that many snapshots of pi; the \
+             request was for {k} (train with `--set snapshots=K` to keep them)",
+            config.display(),
+            cfg.snapshots
+        )));
+    }
+    let last = checkpoint_dir(dir, "last")?;
+    let progress = state::read_progress(&last)?;
+    if progress.top.len() < k {
+        return Err(TrainError::Corrupt(format!(
+            "{}: `top` names {} snapshot(s) after {} iteration(s); the request was for {k}",
+            last.join("state.json").display(),
+            progress.top.len(),
+            progress.iteration
+        )));
+    }
+    Ok(progress.top[..k]
+        .iter()
+        .map(|&(_, i)| super::snapshots::name(i))
+        .collect())
 }
 
 /// One policy of an ensemble: its network and the normaliser of its run's states.
@@ -311,23 +365,24 @@ fn load_member(
     let (norm, progress) = state::load_policy(&checkpoint_dir(member, which)?, &mut pi, d)?;
     let info = MemberInfo {
         dir: member.display().to_string(),
+        checkpoint: which.to_string(),
         iteration: progress.iteration,
     };
     Ok((Member { pi, norm }, info))
 }
 
-/// [`evaluate_at`] of the run in `dir` together with the runs in `member_dirs` as an ensemble
-/// (none: the policy alone, through the low-latency predictor in `precision` if given; with
-/// members, `precision` must be `None`).
+/// [`evaluate_at`] of the `which` checkpoint of the run in `dir` together with `members` (run
+/// directory, checkpoint) as an ensemble (none: the policy alone, through the low-latency
+/// predictor in `precision` if given; with members, `precision` must be `None`).
 fn evaluate_with(
     dir: &Path,
-    member_dirs: &[&Path],
     which: &str,
+    members: &[(&Path, &str)],
     episodes: usize,
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    debug_assert!(member_dirs.is_empty() || precision.is_none());
+    debug_assert!(members.is_empty() || precision.is_none());
     let (cfg, expert, _, refs) = open_run(dir)?;
     let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
@@ -349,8 +404,8 @@ fn evaluate_with(
         norm: norm.clone(),
     }];
     let mut infos = Vec::new();
-    for m in member_dirs {
-        let (member, info) = load_member(m, &cfg.env, which, d, a)?;
+    for &(m, member_which) in members {
+        let (member, info) = load_member(m, &cfg.env, member_which, d, a)?;
         policies.push(member);
         infos.push(info);
     }

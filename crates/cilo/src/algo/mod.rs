@@ -8,6 +8,7 @@ pub mod eval;
 pub mod expert_starts;
 pub mod labels;
 pub mod rollout;
+pub mod snapshots;
 pub mod state;
 pub mod state_distance;
 pub mod steps;
@@ -15,7 +16,7 @@ pub mod trainer;
 pub mod transitions;
 
 pub use amend::{amend_run, FIXED_ON_RESUME};
-pub use eval::{evaluate, evaluate_at, evaluate_ensemble, Evaluation};
+pub use eval::{evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, Evaluation};
 pub use labels::{label_report, LabelReport};
 pub use trainer::{rng_for, References, Trainer};
 

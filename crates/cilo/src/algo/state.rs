@@ -53,6 +53,11 @@ pub struct Progress {
     pub best_p: Option<(f64, usize)>,
     /// Environment steps so far (random pool, bursts from the expert's states and replays included).
     pub env_steps: u64,
+    /// With `snapshots` = K: the rollout P and iteration of the (at most) K iterations with the
+    /// highest rollout P so far, highest first (ties: the earlier first), whose policies are
+    /// kept in `checkpoints/top/`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub top: Vec<(f64, usize)>,
 }
 
 /// The growing agent data `I_s`.
@@ -329,6 +334,12 @@ pub fn load_inverse_model(
     read_normaliser_and_progress(dir, obs_dim)
 }
 
+/// The counters (`state.json`) of the checkpoint in `dir`.
+pub fn read_progress(dir: &Path) -> Result<Progress, CheckpointError> {
+    let text = std::fs::read_to_string(dir.join("state.json")).map_err(|e| fail(dir, e))?;
+    serde_json::from_str(&text).map_err(|e| fail(dir, format!("state.json: {e}")))
+}
+
 /// `normaliser.npz` and `state.json` of the checkpoint in `dir`.
 fn read_normaliser_and_progress(
     dir: &Path,
@@ -356,8 +367,5 @@ fn read_normaliser_and_progress(
         mean: vec("mean")?,
         std: vec("std")?,
     };
-    let text = std::fs::read_to_string(dir.join("state.json")).map_err(|e| fail(dir, e))?;
-    let progress: Progress =
-        serde_json::from_str(&text).map_err(|e| fail(dir, format!("state.json: {e}")))?;
-    Ok((norm, progress))
+    Ok((norm, read_progress(dir)?))
 }

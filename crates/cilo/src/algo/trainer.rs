@@ -7,6 +7,7 @@ use std::time::Instant;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::snapshots;
 use super::state::{self, AgentData, Nets, Progress};
 use super::transitions::{Normaliser, Transitions};
 use super::TrainError;
@@ -302,6 +303,18 @@ impl Trainer {
                     )?;
                 }
             }
+            let k = self.cfg.snapshots;
+            let snapshot = snapshots::admit(&mut self.progress.top, k, row.p_mean, row.iteration);
+            if snapshot {
+                state::save(
+                    &ckpts.join(snapshots::name(row.iteration)),
+                    state::Contents::Policy,
+                    &self.nets,
+                    &self.agent,
+                    &self.norm,
+                    &self.progress,
+                )?;
+            }
             state::save(
                 &ckpts.join("last"),
                 state::Contents::Resumable,
@@ -310,6 +323,12 @@ impl Trainer {
                 &self.norm,
                 &self.progress,
             )?;
+            // Only once `last` names the new top: a run killed before resumes with the old one.
+            if snapshot {
+                let top = ckpts.join(snapshots::TOP);
+                snapshots::prune(&top, &self.progress.top)
+                    .map_err(|e| TrainError::file(&top, e))?;
+            }
             on_iteration(&row);
         }
         Ok(())

@@ -37,6 +37,11 @@ pub struct Args {
     /// Repeat it, or give several separated by commas.
     #[arg(long, value_name = "RUN_DIR", value_delimiter = ',')]
     ensemble: Vec<PathBuf>,
+    /// Instead of one checkpoint: the pis of the run's K iterations with the highest rollout P
+    /// act as one ensemble, with the mean of their actions (each clipped to the action box). The
+    /// run must have kept them (`--set snapshots=K` or more when it was trained).
+    #[arg(long, value_name = "K", conflicts_with_all = ["checkpoint", "ensemble", "labels"])]
+    snapshots: Option<usize>,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -59,10 +64,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--ensemble: an empty run directory in the list (a trailing or doubled comma?)"
     );
     anyhow::ensure!(
-        args.ensemble.is_empty() || precision.is_none(),
-        "--ensemble evaluates the policies with their weights as trained: leave --precision at f32"
+        (args.ensemble.is_empty() && args.snapshots.is_none()) || precision.is_none(),
+        "--ensemble and --snapshots evaluate the policies with their weights as trained: leave \
+         --precision at f32"
     );
-    let e = if args.ensemble.is_empty() {
+    let e = if let Some(k) = args.snapshots {
+        cilo::algo::evaluate_snapshots(&args.dir, k, args.episodes, threads)?
+    } else if args.ensemble.is_empty() {
         cilo::algo::evaluate_at(
             &args.dir,
             &args.checkpoint,
@@ -91,7 +99,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let others: Vec<String> = e
                 .members
                 .iter()
-                .map(|m| format!("{} (after {} iterations)", m.dir, m.iteration))
+                .map(|m| {
+                    format!(
+                        "{} {} (after {} iterations)",
+                        m.dir, m.checkpoint, m.iteration
+                    )
+                })
                 .collect();
             println!(
                 "  an ensemble of {} policies, acting with the mean of their actions (each clipped to the action box): this run's and {}",
