@@ -409,7 +409,7 @@ pub struct Config {
     /// Snapshots of pi kept (0, the default: none). With K > 0 the policies of the K iterations
     /// with the highest rollout P are kept in `checkpoints/top/`, for `cilo eval --snapshots`,
     /// which lets them act as one ensemble. Training is unchanged.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub snapshots: usize,
     /// Z-score the networks' inputs with statistics fixed before training.
     pub normalise_states: bool,
@@ -432,6 +432,12 @@ pub struct Config {
     /// M's labels refined through the simulator (off by default).
     #[serde(default)]
     pub refine: RefineConfig,
+}
+
+/// Whether a count is 0: such a setting is left out of `config.toml`, which then reads as it did
+/// before the setting existed (to builds that do not know it, too).
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Config {

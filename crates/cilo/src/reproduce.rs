@@ -492,22 +492,25 @@ fn table_group(
         }
         _ => None,
     };
-    let kept: Vec<(usize, usize)> = group
-        .runs
-        .iter()
-        .map(|r| (r.cfg.snapshots, r.cfg.iterations))
-        .collect();
-    let snapshots = match snapshot_rows::common_k(&kept) {
-        Some(k) => {
-            let dirs: Vec<&Path> = group.runs.iter().map(|r| r.dir.as_path()).collect();
-            let s = snapshot_rows::evaluate_row(&dirs, k, plan.eval_episodes, plan.threads)?;
+    let dirs: Vec<&Path> = group.runs.iter().map(|r| r.dir.as_path()).collect();
+    let snapshots = snapshot_rows::evaluate_row(&dirs, plan.eval_episodes, plan.threads);
+    let snapshots = match snapshots {
+        Ok(Some(s)) => {
             say(&format!(
-                "{} {}: each seed's {k} snapshots as one policy, P {:.3} ({} of {} episodes under P {FAILED_BELOW})",
-                group.task, group.method, s.p_mean, s.spread.failed, s.spread.episodes
+                "{} {}: each seed's {} snapshots as one policy, P {:.3} ({} of {} episodes under P {FAILED_BELOW})",
+                group.task, group.method, s.k, s.p_mean, s.spread.failed, s.spread.episodes
             ));
             Some(s)
         }
-        None => None,
+        Ok(None) => None,
+        // The row stands without them.
+        Err(e) => {
+            say(&format!(
+                "{} {}: snapshots not tabled: {e}",
+                group.task, group.method
+            ));
+            None
+        }
     };
     let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
     let episode_p: Vec<Vec<f64>> = evals
@@ -598,6 +601,9 @@ fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredR
     let mut stored = Config::from_toml(&text, &path.display().to_string())?;
     let preset = std::mem::replace(&mut stored.preset, asked.preset.clone());
     let mut asked = asked.clone();
+    // Snapshots change nothing a run computes, only what it keeps: the table evaluates the
+    // snapshots each run kept.
+    asked.snapshots = stored.snapshots;
     if stored.method == Method::Bc && asked.method == Method::Bc {
         stored.refine = Default::default();
         asked.refine = Default::default();

@@ -65,6 +65,18 @@ fn a_finished_run_is_skipped_and_a_changed_plan_is_refused() {
     // ... and the run, reopened to find it finished, got no new TensorBoard file nor any frame
     // appended to its one file.
     assert_eq!(event_files(&out), events);
+    // A row without snapshots ends with their five cells empty, as many cells as the header.
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0].split(',').count(), lines[1].split(',').count());
+    assert!(lines[1].ends_with(",,,,,"), "{csv}");
+    // A plan that asks for snapshots keeps the run, since they change nothing a run computes,
+    // and tables it without them.
+    let mut snapshots = plan(expert.clone(), 1);
+    snapshots.overrides.push("snapshots=3".into());
+    let rows = reproduce(&snapshots, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!(trained, 0);
+    assert!(rows[0].snapshots.is_none());
 
     // Another iteration count on the same directory: refused, naming both settings.
     let e = reproduce(&plan(expert, 2), &out, |_| {}, |_, _| {})
@@ -487,7 +499,7 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     let with = |seeds: std::ops::Range<u64>| {
         let mut p = plan(expert.clone(), 2);
         p.seeds = seeds;
-        p.overrides.push("snapshots=2".into());
+        p.overrides.push("snapshots=1".into());
         p
     };
     let together = tmp.path().join("together");
@@ -555,15 +567,17 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
         (tail[4] - first_alone).abs() < 1e-4 && a.p_first_seed == first_alone,
         "{csv}"
     );
-    // Each seed's two snapshots as one policy, the same whichever way the seeds were trained,
-    // on each seed's own episodes.
+    // Each seed's one snapshot, its best rollout's iteration, is its best checkpoint (no
+    // selection episodes under `paper`), on its own episodes: the same P, whichever way the
+    // seeds were trained.
     let (s, t) = (
         rows_parts[0].snapshots.clone().unwrap(),
         rows_together[0].snapshots.clone().unwrap(),
     );
-    assert_eq!((s.k, &s.p_seeds), (2, &t.p_seeds));
-    assert_eq!(s.episode_p.iter().map(Vec::len).collect::<Vec<_>>(), [2, 2]);
-    assert_eq!(cells[cells.len() - 5], "2");
+    assert_eq!((s.k, &s.p_seeds), (1, &t.p_seeds));
+    assert_eq!(s.p_seeds, rows_parts[0].p_seeds);
+    assert_eq!(s.episode_p, rows_parts[0].episode_p);
+    assert_eq!(cells[cells.len() - 5], "1");
     let p: f64 = cells[cells.len() - 4].parse().unwrap();
     assert!((p - s.p_mean).abs() < 1e-4, "{csv}");
     assert!(md.contains("Each run's snapshots as one policy"), "{md}");

@@ -371,6 +371,26 @@ fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
     let err = evaluate_snapshots(&plain, 1, 3, 1).unwrap_err().to_string();
     assert!(err.contains("`snapshots` is 0"), "{err}");
     assert!(evaluate_snapshots(&kept, 0, 3, 1).is_err());
+    // What a kill leaves under top/ (a snapshot of an iteration the run computes again, a
+    // save cut short) is gone after the next iteration.
+    let mut cfg = small_config(5);
+    cfg.snapshots = 2;
+    let crashed = tmp.path().join("crashed");
+    let mut t = Trainer::create(cfg, &crashed, &expert, &random, 1).unwrap();
+    t.run_for(3, |_| {}).unwrap();
+    drop(t);
+    for stray in ["iter-0003", ".iter-0004.tmp", "iter-0099"] {
+        std::fs::create_dir_all(crashed.join("checkpoints/top").join(stray)).unwrap();
+    }
+    let mut t = Trainer::resume(&crashed, 1).unwrap();
+    t.run(|_| {}).unwrap();
+    assert_eq!(t.progress.top, top);
+    let mut left: Vec<String> = std::fs::read_dir(crashed.join("checkpoints/top"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, named);
     // A run interrupted and resumed keeps the same snapshots.
     let mut cfg = small_config(4);
     cfg.snapshots = 2;

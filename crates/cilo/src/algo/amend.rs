@@ -7,7 +7,8 @@ use super::state;
 use super::trainer::{files, iterations_done, log_changes, open_run, write_text};
 use super::TrainError;
 
-/// Settings a resumed run keeps: they fix its data, its networks' shapes, or what it is. A key
+/// Settings a resumed run keeps: they fix its data, its networks' shapes, or what it is; and
+/// `snapshots`, whose ranking must span the whole run to mean "its K best iterations". A key
 /// stands for itself and every key below it.
 pub const FIXED_ON_RESUME: &[&str] = &[
     "preset",

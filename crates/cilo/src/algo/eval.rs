@@ -282,35 +282,53 @@ pub fn evaluate_snapshots(
 /// The checkpoint names (`top/iter-NNNN`) of the `k` snapshots with the highest rollout P of the
 /// run in `dir`, highest first, or an error that says why there are not `k` of them.
 pub fn snapshot_names(dir: &Path, k: usize) -> Result<Vec<String>, TrainError> {
-    let config = dir.join(files::CONFIG);
-    let cfg = read_run_config(dir)?;
     if k == 0 {
-        return Err(TrainError::Corrupt(
-            "asked for 0 snapshots: an ensemble needs at least one".into(),
-        ));
+        return Err(TrainError::Corrupt(format!(
+            "{}: 0 snapshots asked for; an ensemble needs at least one",
+            dir.display()
+        )));
     }
+    let cfg = read_run_config(dir)?;
     if cfg.snapshots < k {
         return Err(TrainError::Corrupt(format!(
             "{}: `snapshots` is {}, so the run keeps at most that many snapshots of pi; the \
              request was for {k} (train with `--set snapshots=K` to keep them)",
-            config.display(),
+            dir.join(files::CONFIG).display(),
             cfg.snapshots
         )));
     }
-    let last = checkpoint_dir(dir, "last")?;
-    let progress = state::read_progress(&last)?;
-    if progress.top.len() < k {
+    let (kept, last) = kept_snapshots(dir)?;
+    if kept.len() < k {
         return Err(TrainError::Corrupt(format!(
-            "{}: `top` names {} snapshot(s) after {} iteration(s); the request was for {k}",
+            "{}: `top` names {} snapshot(s); the request was for {k}",
             last.join("state.json").display(),
-            progress.top.len(),
-            progress.iteration
+            kept.len()
         )));
     }
-    Ok(progress.top[..k]
+    let names: Vec<String> = kept[..k]
         .iter()
         .map(|&(_, i)| super::snapshots::name(i))
-        .collect())
+        .collect();
+    for n in &names {
+        let at = dir.join(files::CHECKPOINTS).join(n);
+        if state::resolve(&at).is_none() {
+            return Err(TrainError::Corrupt(format!(
+                "{}: missing, though `top` in {} names it (was the run copied without \
+                 checkpoints/top/?)",
+                at.display(),
+                last.join("state.json").display()
+            )));
+        }
+    }
+    Ok(names)
+}
+
+/// The snapshots the run in `dir` has kept (rollout P and 0-based iteration, highest first), as
+/// its `last` checkpoint names them, with that checkpoint's directory.
+pub fn kept_snapshots(dir: &Path) -> Result<(Vec<(f64, usize)>, std::path::PathBuf), TrainError> {
+    let last = checkpoint_dir(dir, "last")?;
+    let progress = state::read_progress(&last)?;
+    Ok((progress.top, last))
 }
 
 /// One policy of an ensemble: its network and the normaliser of its run's states.

@@ -4,22 +4,28 @@
 //! `last` checkpoint saves; a directory under `top/` that the counters do not name is left over
 //! from an interrupted save and is removed at the next change.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The folder under `checkpoints/` that holds the snapshots.
 pub const TOP: &str = "top";
 
+/// The folder (under `checkpoints/top/`) of the snapshot of `iteration` (0-based, as
+/// `metrics.csv` and `best_p` count).
+fn folder(iteration: usize) -> String {
+    format!("iter-{iteration:04}")
+}
+
 /// The checkpoint name (under `checkpoints/`) of the snapshot of `iteration` (0-based, as
 /// `metrics.csv` and `best_p` count).
 pub fn name(iteration: usize) -> String {
-    format!("{TOP}/iter-{iteration:04}")
+    format!("{TOP}/{}", folder(iteration))
 }
 
 /// Enters the iteration `iteration` with rollout P `p` into `top`, the at most `k` best so far
 /// (highest first; of equal P the earlier stays first). Returns whether it entered; the entry
-/// it pushed out, if any, is gone from `top`. A P that is not a number never enters.
+/// it pushed out, if any, is gone from `top`. A P that is not finite never enters.
 pub fn admit(top: &mut Vec<(f64, usize)>, k: usize, p: f64, iteration: usize) -> bool {
-    if k == 0 || p.is_nan() {
+    if k == 0 || !p.is_finite() {
         return false;
     }
     let at = top.iter().position(|&(q, _)| p > q).unwrap_or(top.len());
@@ -31,42 +37,48 @@ pub fn admit(top: &mut Vec<(f64, usize)>, k: usize, p: f64, iteration: usize) ->
     true
 }
 
-/// Removes the snapshot directories under `top_dir` that `top` does not name (pushed out, or
-/// left by an interrupted save), with their temporary folders.
+/// Removes what under `top_dir` the counters' `top` does not name: snapshots pushed out, or
+/// saved by an iteration that a kill made the run compute again, and the temporary folders of
+/// interrupted saves. Called by the trainer only, after a save has completed, so no save is
+/// under way: a kept snapshot's `.tmp` folder is an unfinished write, and its `.old` folder is
+/// removed once the snapshot itself is complete (else the `.old` is what it reads).
 pub fn prune(top_dir: &Path, top: &[(f64, usize)]) -> std::io::Result<()> {
-    let keep: Vec<String> = top
-        .iter()
-        .map(|&(_, i)| name(i)[TOP.len() + 1..].to_string())
-        .collect();
+    let keep: Vec<String> = top.iter().map(|&(_, i)| folder(i)).collect();
     let entries = match std::fs::read_dir(top_dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => return Err(e),
     };
     for entry in entries {
-        let entry = entry?;
-        let file = entry.file_name().to_string_lossy().into_owned();
-        let stem = file.trim_start_matches('.');
-        let stem = stem
-            .strip_suffix(".tmp")
-            .or_else(|| stem.strip_suffix(".old"))
-            .unwrap_or(stem);
-        // A kept snapshot's own temporary folders stay: a save of it may be under way.
+        let path = entry?.path();
+        let file = path
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let (stem, old) = match file.strip_prefix('.') {
+            Some(hidden) => match (hidden.strip_suffix(".tmp"), hidden.strip_suffix(".old")) {
+                (Some(stem), _) => (stem, false),
+                (None, Some(stem)) => (stem, true),
+                (None, None) => continue,
+            },
+            None => (file.as_str(), false),
+        };
+        if !stem.starts_with("iter-") || !path.is_dir() {
+            continue;
+        }
         let kept = keep.iter().any(|k| k == stem);
-        if !kept && stem.starts_with("iter-") && entry.path().is_dir() {
-            std::fs::remove_dir_all(entry.path())?;
+        let complete = top_dir.join(stem).join("state.json").exists();
+        let remove = if file.starts_with('.') {
+            !kept || !old || complete
+        } else {
+            !kept
+        };
+        if remove {
+            std::fs::remove_dir_all(&path)
+                .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
         }
     }
     Ok(())
-}
-
-/// The checkpoint directories of the first `k` snapshots in `top` (highest rollout P first),
-/// under the run's `checkpoints` folder `ckpts`.
-pub fn dirs(ckpts: &Path, top: &[(f64, usize)], k: usize) -> Vec<PathBuf> {
-    top.iter()
-        .take(k)
-        .map(|&(_, i)| ckpts.join(name(i)))
-        .collect()
 }
 
 #[cfg(test)]
@@ -94,31 +106,32 @@ mod tests {
 
     #[test]
     fn pruning_keeps_what_the_top_names_and_removes_the_rest() {
-        let dir = std::env::temp_dir().join(format!("cilo-snapshots-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        for sub in [
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let subs = [
             "iter-0001",
             "iter-0002",
             ".iter-0003.tmp",
             ".iter-0001.old",
             ".iter-0002.old",
-        ] {
+            ".iter-0002.tmp",
+            ".iter-0004.old",
+        ];
+        for sub in subs {
             std::fs::create_dir_all(dir.join(sub)).unwrap();
         }
+        std::fs::write(dir.join("iter-0002/state.json"), "{}").unwrap();
         std::fs::write(dir.join("notes.txt"), "kept").unwrap();
-        prune(&dir, &[(0.9, 2)]).unwrap();
-        let mut left: Vec<String> = std::fs::read_dir(&dir)
+        // 2 is complete, so its temporary folders go; 4 was interrupted between its renames,
+        // so its `.old` is what it reads and stays.
+        prune(dir, &[(0.9, 2), (0.8, 4)]).unwrap();
+        let mut left: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         left.sort();
-        assert_eq!(left, vec![".iter-0002.old", "iter-0002", "notes.txt"]);
+        assert_eq!(left, vec![".iter-0004.old", "iter-0002", "notes.txt"]);
         prune(&dir.join("absent"), &[]).unwrap();
-        std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(name(17), "top/iter-0017");
-        assert_eq!(
-            dirs(Path::new("c"), &[(0.9, 2), (0.8, 5)], 1),
-            vec![PathBuf::from("c/top/iter-0002")]
-        );
     }
 }

@@ -288,7 +288,11 @@ impl Trainer {
             self.progress.iteration += 1;
             self.progress.env_steps = row.env_steps;
             let ckpts = self.dir.join(files::CHECKPOINTS);
-            let beats = |p: f64, best: Option<(f64, usize)>| best.is_none_or(|(b, _)| p > b);
+            // A P that is not finite (a run gone wrong) is never the best: state.json could not
+            // hold it.
+            let beats = |p: f64, best: Option<(f64, usize)>| {
+                p.is_finite() && best.is_none_or(|(b, _)| p > b)
+            };
             if beats(row.p_mean, self.progress.best_p) {
                 let score = self.selection_score(&row)?;
                 if beats(score, self.progress.best_p) {
@@ -323,8 +327,9 @@ impl Trainer {
                 &self.norm,
                 &self.progress,
             )?;
-            // Only once `last` names the new top: a run killed before resumes with the old one.
-            if snapshot {
+            // Only once `last` names the new top: a run killed before resumes with the old one,
+            // and the next iteration's pass removes what it left.
+            if k > 0 {
                 let top = ckpts.join(snapshots::TOP);
                 snapshots::prune(&top, &self.progress.top)
                     .map_err(|e| TrainError::file(&top, e))?;

@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use super::intervals::{difference_interval, interval, Interval, Verdict};
 use super::ResultRow;
+use crate::algo::eval::kept_snapshots;
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
 use crate::algo::{evaluate_snapshots, TrainError};
 
@@ -35,25 +36,30 @@ pub struct SnapshotFigures {
     pub episode_p: Vec<Vec<f64>>,
 }
 
-/// The snapshots a row can evaluate: the fewest any of its runs keeps (its `snapshots`, at most
-/// its iterations); `None` when one of them keeps none.
-pub fn common_k(runs: &[(usize, usize)]) -> Option<usize> {
-    let k = runs
-        .iter()
-        .map(|&(snapshots, iterations)| snapshots.min(iterations))
-        .min()?;
+/// The snapshots a row can evaluate: the fewest any of its runs has kept (`kept[i]`: run i's);
+/// `None` when one of them kept none.
+pub fn common_k(kept: &[usize]) -> Option<usize> {
+    let k = kept.iter().copied().min()?;
     (k > 0).then_some(k)
 }
 
-/// Evaluates each run in `dirs` with its first `k` snapshots as one policy on `episodes`
-/// episodes (those of its best checkpoint's evaluation).
+/// Evaluates each run in `dirs` with its snapshots as one policy on `episodes` episodes (those
+/// of its best checkpoint's evaluation), as many for every run as the one that kept the fewest;
+/// `None` when one of them kept none.
 pub fn evaluate_row(
     dirs: &[&Path],
-    k: usize,
     episodes: usize,
     threads: usize,
-) -> Result<SnapshotFigures, TrainError> {
+) -> Result<Option<SnapshotFigures>, TrainError> {
+    let mut kept = Vec::with_capacity(dirs.len());
+    for dir in dirs {
+        kept.push(kept_snapshots(dir)?.0.len());
+    }
+    let Some(k) = common_k(&kept) else {
+        return Ok(None);
+    };
     let mut episode_p = Vec::with_capacity(dirs.len());
+    let mut p_seeds = Vec::with_capacity(dirs.len());
     for dir in dirs {
         let e = evaluate_snapshots(dir, k, episodes, threads)?;
         let refs = e.references;
@@ -63,17 +69,14 @@ pub fn evaluate_row(
                 .map(|&r| crate::algo::steps::performance(r, refs.expert, refs.random))
                 .collect::<Vec<f64>>(),
         );
+        p_seeds.push(e.p_mean);
     }
-    let p_seeds: Vec<f64> = episode_p
-        .iter()
-        .map(|s| s.iter().sum::<f64>() / s.len().max(1) as f64)
-        .collect();
     let (p_mean, p_std) = crate::algo::steps::mean_std(&p_seeds);
     let ci = interval(&episode_p).unwrap_or(Interval {
         lo: f64::NAN,
         hi: f64::NAN,
     });
-    Ok(SnapshotFigures {
+    Ok(Some(SnapshotFigures {
         k,
         p_seeds,
         p_mean,
@@ -82,18 +85,21 @@ pub fn evaluate_row(
         p_hi95: ci.hi,
         spread: EpisodeSpread::of(&episode_p.concat()),
         episode_p,
-    })
+    }))
 }
 
 /// The cells `results.csv` ends its row with: `snapshots,p_snapshots,p_snapshots_std,
 /// p_snapshots_lo95,p_snapshots_hi95` (empty without snapshots).
 pub fn csv_cells(r: &ResultRow) -> String {
-    r.snapshots.as_ref().map_or(",,,,".to_string(), |s| {
-        format!(
-            "{},{:.4},{:.4},{:.4},{:.4}",
-            s.k, s.p_mean, s.p_std, s.p_lo95, s.p_hi95
-        )
-    })
+    r.snapshots.as_ref().map_or_else(
+        || ",,,,".to_string(),
+        |s| {
+            format!(
+                "{},{:.4},{:.4},{:.4},{:.4}",
+                s.k, s.p_mean, s.p_std, s.p_lo95, s.p_hi95
+            )
+        },
+    )
 }
 
 /// The part of `results.md` on the rows' snapshots; empty when no row has them.
@@ -167,10 +173,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_row_evaluates_the_fewest_snapshots_its_runs_keep() {
-        assert_eq!(common_k(&[(5, 30), (3, 30)]), Some(3));
-        assert_eq!(common_k(&[(5, 2)]), Some(2), "no more than the iterations");
-        assert_eq!(common_k(&[(5, 30), (0, 30)]), None);
+    fn a_row_evaluates_the_fewest_snapshots_its_runs_kept() {
+        assert_eq!(common_k(&[5, 3]), Some(3));
+        assert_eq!(common_k(&[5, 0]), None);
         assert_eq!(common_k(&[]), None);
     }
 }

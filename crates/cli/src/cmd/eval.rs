@@ -39,7 +39,8 @@ pub struct Args {
     ensemble: Vec<PathBuf>,
     /// Instead of one checkpoint: the pis of the run's K iterations with the highest rollout P
     /// act as one ensemble, with the mean of their actions (each clipped to the action box). The
-    /// run must have kept them (`--set snapshots=K` or more when it was trained).
+    /// run must have kept them (`--set snapshots=K` or more when it was trained). Not with
+    /// `--checkpoint`, `--ensemble` or `--labels`.
     #[arg(long, value_name = "K", conflicts_with_all = ["checkpoint", "ensemble", "labels"])]
     snapshots: Option<usize>,
     /// One JSON object instead of text.
@@ -67,6 +68,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (args.ensemble.is_empty() && args.snapshots.is_none()) || precision.is_none(),
         "--ensemble and --snapshots evaluate the policies with their weights as trained: leave \
          --precision at f32"
+    );
+    anyhow::ensure!(
+        args.snapshots != Some(0),
+        "--snapshots must be at least 1 (the number of the run's best iterations that act together)"
     );
     let e = if let Some(k) = args.snapshots {
         cilo::algo::evaluate_snapshots(&args.dir, k, args.episodes, threads)?
