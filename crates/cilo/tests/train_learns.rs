@@ -191,6 +191,49 @@ fn small_config(iterations: usize) -> Config {
     Config::resolve("paper", DEMO_ENV, None, &o).unwrap()
 }
 
+/// Trains a fresh run of `cfg` in `dir` to its end; the trainer and every iteration's row.
+fn train_rows(
+    cfg: Config,
+    dir: &Path,
+    expert: &Dataset,
+    random: &Dataset,
+) -> (Trainer, Vec<cilo::run::metrics_log::IterationMetrics>) {
+    let mut t = Trainer::create(cfg, dir, expert, random, 1).unwrap();
+    let mut rows = Vec::new();
+    t.run(|row| rows.push(row.clone())).unwrap();
+    (t, rows)
+}
+
+/// Two runs computed the same: the same figures every iteration and the same `last`
+/// checkpoint, byte for byte; `what` names the setting they differ in.
+fn assert_same_training(
+    (a, a_rows): (&Path, &[cilo::run::metrics_log::IterationMetrics]),
+    (b, b_rows): (&Path, &[cilo::run::metrics_log::IterationMetrics]),
+    what: &str,
+) {
+    let figures = |rows: &[cilo::run::metrics_log::IterationMetrics]| -> Vec<[f64; 4]> {
+        rows.iter()
+            .map(|r| [r.p_mean, r.m_val_error, r.pi_loss, r.env_steps as f64])
+            .collect()
+    };
+    assert_eq!(figures(a_rows), figures(b_rows));
+    for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
+        let x = std::fs::read(a.join("checkpoints/last").join(file)).unwrap();
+        let y = std::fs::read(b.join("checkpoints/last").join(file)).unwrap();
+        assert!(x == y, "{file} differs with {what}");
+    }
+}
+
+/// The names in `dir`, sorted.
+fn folder_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
 fn data() -> (Dataset, Dataset) {
     (
         demo_expert(0).unwrap(),
@@ -265,25 +308,17 @@ fn fresh_selection_episodes_pick_the_best_checkpoint_without_changing_training()
         let mut cfg = small_config(3);
         cfg.selection_episodes = selection;
         let dir = tmp.path().join(name);
-        let mut t = Trainer::create(cfg, &dir, &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run(|row| rows.push(row.clone())).unwrap();
+        let (t, rows) = train_rows(cfg, &dir, &expert, &random);
         (dir, rows, t.progress.best_p.unwrap())
     };
     let (plain, plain_rows, plain_best) = train("plain", 0);
     let (checked, checked_rows, checked_best) = train("checked", 4);
     // Training reads none of the fresh episodes: the same figures and the same last checkpoint.
-    let figures = |rows: &[cilo::run::metrics_log::IterationMetrics]| -> Vec<[f64; 4]> {
-        rows.iter()
-            .map(|r| [r.p_mean, r.m_val_error, r.pi_loss, r.env_steps as f64])
-            .collect()
-    };
-    assert_eq!(figures(&plain_rows), figures(&checked_rows));
-    for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
-        let a = std::fs::read(plain.join("checkpoints/last").join(file)).unwrap();
-        let b = std::fs::read(checked.join("checkpoints/last").join(file)).unwrap();
-        assert!(a == b, "{file} differs with selection episodes");
-    }
+    assert_same_training(
+        (&plain, &plain_rows),
+        (&checked, &checked_rows),
+        "selection episodes",
+    );
     // Without them the best is the best rollout; with them its score pools the rollout's 6
     // episodes with 4 fresh ones, so it is not a rollout's P, and only an iteration whose
     // rollout beat the best so far can hold it.
@@ -314,35 +349,19 @@ fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
         let mut cfg = small_config(5);
         cfg.snapshots = snapshots;
         let dir = tmp.path().join(name);
-        let mut t = Trainer::create(cfg, &dir, &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run(|row| rows.push(row.clone())).unwrap();
+        let (t, rows) = train_rows(cfg, &dir, &expert, &random);
         (dir, rows, t.progress.top.clone())
     };
     let (plain, plain_rows, plain_top) = train("plain", 0);
     let (kept, kept_rows, top) = train("kept", 2);
     assert!(plain_top.is_empty());
-    let figures = |rows: &[cilo::run::metrics_log::IterationMetrics]| -> Vec<[f64; 3]> {
-        rows.iter()
-            .map(|r| [r.p_mean, r.pi_loss, r.env_steps as f64])
-            .collect()
-    };
-    assert_eq!(figures(&plain_rows), figures(&kept_rows));
-    for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
-        let a = std::fs::read(plain.join("checkpoints/last").join(file)).unwrap();
-        let b = std::fs::read(kept.join("checkpoints/last").join(file)).unwrap();
-        assert!(a == b, "{file} differs with snapshots");
-    }
+    assert_same_training((&plain, &plain_rows), (&kept, &kept_rows), "snapshots");
     // The two highest rollouts, the earlier first of equal ones, and only their folders.
     let mut ranked: Vec<(f64, usize)> =
         plain_rows.iter().map(|r| (r.p_mean, r.iteration)).collect();
     ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     assert_eq!(top, ranked[..2].to_vec());
-    let mut folders: Vec<String> = std::fs::read_dir(kept.join("checkpoints/top"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    folders.sort();
+    let folders = folder_names(&kept.join("checkpoints/top"));
     let mut named: Vec<String> = top.iter().map(|&(_, i)| format!("iter-{i:04}")).collect();
     named.sort();
     assert_eq!(folders, named);
@@ -385,12 +404,7 @@ fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
     let mut t = Trainer::resume(&crashed, 1).unwrap();
     t.run(|_| {}).unwrap();
     assert_eq!(t.progress.top, top);
-    let mut left: Vec<String> = std::fs::read_dir(crashed.join("checkpoints/top"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    left.sort();
-    assert_eq!(left, named);
+    assert_eq!(folder_names(&crashed.join("checkpoints/top")), named);
     // A run interrupted and resumed keeps the same snapshots.
     let mut cfg = small_config(4);
     cfg.snapshots = 2;

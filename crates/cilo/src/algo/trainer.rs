@@ -297,36 +297,16 @@ impl Trainer {
                 let score = self.selection_score(&row)?;
                 if beats(score, self.progress.best_p) {
                     self.progress.best_p = Some((score, row.iteration));
-                    state::save(
-                        &ckpts.join("best"),
-                        state::Contents::Policy,
-                        &self.nets,
-                        &self.agent,
-                        &self.norm,
-                        &self.progress,
-                    )?;
+                    self.save(&ckpts.join("best"), state::Contents::Policy)?;
                 }
             }
             let k = self.cfg.snapshots;
             let snapshot = snapshots::admit(&mut self.progress.top, k, row.p_mean, row.iteration);
             if snapshot {
-                state::save(
-                    &ckpts.join(snapshots::name(row.iteration)),
-                    state::Contents::Policy,
-                    &self.nets,
-                    &self.agent,
-                    &self.norm,
-                    &self.progress,
-                )?;
+                let name = snapshots::name(row.iteration);
+                self.save(&ckpts.join(name), state::Contents::Policy)?;
             }
-            state::save(
-                &ckpts.join("last"),
-                state::Contents::Resumable,
-                &self.nets,
-                &self.agent,
-                &self.norm,
-                &self.progress,
-            )?;
+            self.save(&ckpts.join("last"), state::Contents::Resumable)?;
             // Only once `last` names the new top: a run killed before resumes with the old one,
             // and the next iteration's pass removes what it left.
             if k > 0 {
@@ -343,6 +323,20 @@ impl Trainer {
     /// so far, is the new best: that P, or with `selection_episodes` P over the rollout's
     /// episodes and that many fresh ones (seeds of their own) together. The fresh episodes touch
     /// nothing training reads.
+    /// Writes the run as it stands (networks, data, normaliser and counters) to the checkpoint
+    /// folder `dir`, holding `contents`.
+    fn save(&self, dir: &Path, contents: state::Contents) -> Result<(), TrainError> {
+        state::save(
+            dir,
+            contents,
+            &self.nets,
+            &self.agent,
+            &self.norm,
+            &self.progress,
+        )?;
+        Ok(())
+    }
+
     fn selection_score(&mut self, row: &IterationMetrics) -> Result<f64, TrainError> {
         let n = self.cfg.selection_episodes;
         if n == 0 {
