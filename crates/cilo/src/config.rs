@@ -190,6 +190,9 @@ pub struct NetConfig {
     pub max_steps: usize,
 }
 
+/// The most policy networks `pi.members` may ask for.
+pub const MAX_POLICY_MEMBERS: usize = 16;
+
 /// Settings of the policy's training pass.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -234,6 +237,22 @@ pub struct PolicyConfig {
     /// paper) or left as drawn (`free`, an option beyond the paper): see [`TargetBounds`].
     #[serde(default)]
     pub target_bounds: TargetBounds,
+    /// An option beyond the paper: how many policy networks act as one. Each starts from its
+    /// own initial weights and takes its own pass over the same labels (its own shuffle and
+    /// exploration noise); at every state the policy that acts takes the mean of their
+    /// actions, each clipped to the action box first (as `cilo eval --ensemble` does with
+    /// several runs). The checkpoints hold the first in `pi.safetensors` and the others in
+    /// `pi.1.safetensors`, `pi.2.safetensors` and so on. 1 (the default, the paper): one pi.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub members: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 
 /// Settings of the discriminator.
@@ -628,6 +647,19 @@ impl Config {
             if !(lo..=hi).contains(&v) {
                 return fail(format!("{name} must be in [{lo}, {hi}], got {v}"));
             }
+        }
+        if !(1..=MAX_POLICY_MEMBERS).contains(&self.pi.members) {
+            return fail(format!(
+                "pi.members must be between 1 and {MAX_POLICY_MEMBERS}, got {}",
+                self.pi.members
+            ));
+        }
+        if self.pi.members > 1 && self.pi.average > 0.0 {
+            return fail(format!(
+                "pi.members is {} and pi.average is {}: an average of pi's weights over \
+                 iterations is for one pi; set one of them (pi.members = 1 or pi.average = 0)",
+                self.pi.members, self.pi.average
+            ));
         }
         if self.recovery.horizon == 0 {
             return fail("recovery.horizon must be at least 1".into());
@@ -1133,6 +1165,24 @@ mod tests {
             (c.recovery.launch_steps, c.recovery.launch_share),
             (50, 0.5)
         );
+        // Policy networks: one by default, not written then (a run's config.toml is as it was
+        // before the key); several are written and read back; too few, too many, or several
+        // with an average of one's weights are refused, naming the key.
+        let plain = Config::resolve("paper", "Hopper-v5", None, &[]).unwrap();
+        assert_eq!(plain.pi.members, 1);
+        assert!(!plain.to_toml().contains("members"));
+        let c = Config::resolve("paper", "Hopper-v5", None, &["pi.members=3".into()]).unwrap();
+        assert_eq!(c.pi.members, 3);
+        assert_eq!(Config::from_toml(&c.to_toml(), "here").unwrap(), c);
+        for bad in [
+            &["pi.members=0"][..],
+            &["pi.members=17"],
+            &["pi.members=2", "pi.average=0.5"],
+        ] {
+            let v: Vec<String> = bad.iter().map(|s| s.to_string()).collect();
+            let e = Config::resolve("paper", "Hopper-v5", None, &v).unwrap_err();
+            assert!(e.to_string().contains("pi.members"), "{bad:?}: {e}");
+        }
     }
 
     #[test]

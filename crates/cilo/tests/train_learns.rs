@@ -381,6 +381,18 @@ fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
         format!("top/iter-{:04}", top[1].1)
     );
     assert_eq!(two.members[0].iteration, top[1].1 + 1);
+    // A snapshot is a checkpoint of its own: the first is `best` here; one the run did not
+    // keep is refused, naming those it did.
+    let first = evaluate(&kept, &format!("top/iter-{:04}", top[0].1), 3, 1).unwrap();
+    assert_eq!(first.returns, one.returns);
+    let err = evaluate(&kept, "top/iter-0099", 3, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("no such snapshot")
+            && err.contains(&format!("top/{}, top/{}", named[0], named[1])),
+        "{err}"
+    );
     // What a run does not hold is refused, naming where it looked.
     let err = evaluate_snapshots(&kept, 3, 3, 1).unwrap_err().to_string();
     assert!(
@@ -420,6 +432,93 @@ fn snapshots_keep_the_best_rollouts_policies_and_change_no_training() {
             a == b,
             "{n} differs between the straight and the resumed run"
         );
+    }
+}
+
+#[test]
+fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (expert, random) = data();
+    let with_members = |members: usize| {
+        let mut cfg = small_config(4);
+        cfg.pi.members = members;
+        cfg
+    };
+    // The first network is the one pi of a plain run, until the rollouts of the two differ:
+    // after one iteration it holds the same weights, and the second network others.
+    let one_iteration = |name: &str, members: usize| {
+        let dir = tmp.path().join(name);
+        let mut t = Trainer::create(with_members(members), &dir, &expert, &random, 1).unwrap();
+        t.run_for(1, |_| {}).unwrap();
+        dir.join("checkpoints/last")
+    };
+    let plain = one_iteration("plain", 1);
+    let pair = one_iteration("pair", 2);
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert!(read(&plain, "pi.safetensors") == read(&pair, "pi.safetensors"));
+    assert!(read(&pair, "pi.safetensors") != read(&pair, "pi.1.safetensors"));
+    assert!(!plain.join("pi.1.safetensors").exists());
+    // Both networks, with their optimizers, resume bit for bit; `best` holds both.
+    let dir = resumes_exactly(
+        &tmp.path().join("resume"),
+        with_members(2),
+        &["pi.1.safetensors", "pi.1.adam.safetensors"],
+    );
+    let best = folder_names(&dir.join("checkpoints/best"));
+    assert!(best.contains(&"pi.1.safetensors".to_string()), "{best:?}");
+    // `cilo eval` of the run is `cilo eval --ensemble` of two one-network runs, each holding
+    // one of its networks: the same actions, so the same returns on the same episodes.
+    let single = |name: &str, member: &str| {
+        let copy = tmp.path().join(name);
+        copy_dir(&dir, &copy);
+        let config = copy.join("config.toml");
+        let text = std::fs::read_to_string(&config).unwrap();
+        assert_eq!(text.matches("members = 2\n").count(), 1);
+        std::fs::write(&config, text.replace("members = 2\n", "")).unwrap();
+        let ckpt = copy.join("checkpoints/best");
+        for ext in ["safetensors", "json"] {
+            std::fs::rename(
+                ckpt.join(format!("{member}.{ext}")),
+                ckpt.join(format!("pi.{ext}")),
+            )
+            .unwrap();
+        }
+        copy
+    };
+    let first = single("first", "pi");
+    let second = single("second", "pi.1");
+    let together = evaluate(&dir, "best", 3, 1).unwrap();
+    let ensemble = evaluate_ensemble(&first, &[&second], "best", 3, 1).unwrap();
+    assert_eq!(together.returns, ensemble.returns);
+    assert_ne!(
+        together.returns,
+        evaluate(&first, "best", 3, 1).unwrap().returns
+    );
+    // The low-latency predictor runs one network, so it is refused, naming the setting; a
+    // member's missing file is named.
+    let err = evaluate_at(&dir, "best", 2, 1, Some(Precision::F16))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("config.toml") && err.contains("pi.members"),
+        "{err}"
+    );
+    std::fs::remove_file(dir.join("checkpoints/best/pi.1.safetensors")).unwrap();
+    let err = evaluate(&dir, "best", 2, 1).unwrap_err().to_string();
+    assert!(err.contains("pi.1.safetensors"), "{err}");
+}
+
+/// Copies the directory `from` (files and folders) to `to`.
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).unwrap();
+        }
     }
 }
 

@@ -21,6 +21,7 @@ pub const FIXED_ON_RESUME: &[&str] = &[
     "m.hidden",
     "pi.hidden",
     "pi.average",
+    "pi.members",
     "d.depth",
     "d.arch",
     "d.expert_window",

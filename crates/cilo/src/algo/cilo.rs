@@ -30,6 +30,8 @@ const RNG_D: u64 = 3;
 const RNG_DROPOUT: u64 = 4;
 const RNG_REPLAY: u64 = 5;
 const RNG_RECOVERY: u64 = 7;
+/// Policy network j >= 1's pass (`pi.members`) takes stream `RNG_PI_MEMBERS + j`.
+const RNG_PI_MEMBERS: u64 = 64;
 /// The fresh episodes that check a new best checkpoint (`selection_episodes`, in the trainer).
 pub(super) const RNG_SELECTION: u64 = 6;
 
@@ -148,20 +150,28 @@ impl Trainer {
         // 3. Train pi on the labels, exploring with Normal(label, sigma) until the greedy tail.
         let greedy_from = ((1.0 - cfg.pi.greedy_fraction) * cfg.iterations as f64).ceil() as usize;
         let explores = matches!(method, Method::Cilo | Method::CiloNoD) && it < greedy_from;
-        let mut rng = rng_for(seed, it, RNG_PI);
+        //    With several policy networks (`pi.members`, an option beyond the paper), each takes
+        //    its own pass, with its own stream for the shuffle and the noise; the loss is their
+        //    mean.
         let pi_lr = steps::policy_lr(&cfg.pi, it, cfg.iterations);
-        self.nets.pi.optimizer_mut().set_lr(pi_lr);
-        row.pi_loss = steps::train_policy(
-            &mut self.nets.pi,
-            pi_states,
-            pi_labels,
-            sigma.as_deref().filter(|_| explores),
-            (&self.bounds.0, &self.bounds.1),
-            &self.norm,
-            &cfg,
-            &mut rng,
-        )?;
-        self.nets.pi.release_buffers();
+        let networks = std::iter::once(&mut self.nets.pi).chain(self.nets.pi_members.iter_mut());
+        let mut losses = Vec::new();
+        for (j, pi) in networks.enumerate() {
+            let mut rng = rng_for(seed, it, policy_stream(j));
+            pi.optimizer_mut().set_lr(pi_lr);
+            losses.push(steps::train_policy(
+                pi,
+                pi_states,
+                pi_labels,
+                sigma.as_deref().filter(|_| explores),
+                (&self.bounds.0, &self.bounds.1),
+                &self.norm,
+                &cfg,
+                &mut rng,
+            )?);
+            pi.release_buffers();
+        }
+        row.pi_loss = losses.iter().sum::<f64>() / losses.len() as f64;
         // An option beyond the paper: a running average of pi's weights acts in its place.
         if cfg.pi.average > 0.0 {
             let trained = self.nets.pi.network();
@@ -176,17 +186,15 @@ impl Trainer {
         let clock = Instant::now();
         let uses_d = self.nets.d.is_some();
         let norm = &self.norm;
-        let pi = self.nets.acting_policy();
+        let nets = &mut self.nets;
+        let (low, high) = (&self.bounds.0, &self.bounds.1);
         let episodes = rollout(
             &mut self.venv,
             cfg.rollout_episodes,
             rng_seed(seed, it, 0),
             |obs, _rows| {
-                let x = norm.apply_f64(obs);
-                let out = pi
-                    .predict(&x)
-                    .map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))?;
-                Ok(out.iter().map(|&v| f64::from(v)).collect())
+                nets.act(&norm.apply_f64(obs), low, high)
+                    .map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))
             },
             uses_d.then_some(cfg.d.depth),
         )?;
@@ -202,7 +210,7 @@ impl Trainer {
             + refine_steps
             + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
-        self.nets.acting_policy().release_buffers();
+        self.nets.release_acting_buffers();
 
         // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).
         let clock = Instant::now();
@@ -265,6 +273,16 @@ impl Trainer {
         );
         row.is_size = self.agent.train.len() + self.agent.val.len();
         Ok(row)
+    }
+}
+
+/// The random stream of policy network `j`'s pass: the first has pi's as it always had, the
+/// others one each of their own.
+fn policy_stream(j: usize) -> u64 {
+    if j == 0 {
+        RNG_PI
+    } else {
+        RNG_PI_MEMBERS + j as u64
     }
 }
 

@@ -9,16 +9,16 @@ use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::state_distance;
 use super::steps::{mean_std, performance};
-use super::trainer::{build_policy, files, open_run, read_run_config, References};
+use super::trainer::{build_policies, files, open_run, read_run_config, References};
 use super::transitions::Normaliser;
 use super::TrainError;
-use crate::nn::{FastPredictor, Model, Network, NnError, Precision};
+use crate::nn::{FastPredictor, Model, NnError, Precision};
 use envs::VecEnv;
 
 /// What `cilo eval` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct Evaluation {
-    /// The checkpoint evaluated (`best` or `last`).
+    /// The checkpoint evaluated (`best`, `last` or a snapshot's `top/iter-NNNN`).
     pub checkpoint: String,
     /// The iteration it was saved at (iterations completed).
     pub iteration: usize,
@@ -74,6 +74,9 @@ pub struct Evaluation {
     /// The other runs whose policies acted with this one as an ensemble (the mean of their
     /// actions, [`evaluate_ensemble`]); empty for a policy alone.
     pub members: Vec<MemberInfo>,
+    /// How many policy networks acted as one: 1 for a run with one pi alone; a run of
+    /// `pi.members` counts each of its networks, as does each member run of an ensemble.
+    pub networks: usize,
 }
 
 /// One other run of an ensemble that [`evaluate_ensemble`] evaluated.
@@ -361,16 +364,37 @@ pub fn ensemble_actions(
     Ok(sum.into_iter().map(|s| s / count).collect())
 }
 
+/// The policy networks of the checkpoint `ckpt` of a run configured as `cfg` (one, or its
+/// `pi.members`), each with the run's normaliser, and the checkpoint's counters.
+pub(crate) fn load_policies(
+    cfg: &crate::config::Config,
+    ckpt: &Path,
+    d: usize,
+    a: usize,
+) -> Result<(Vec<Member>, state::Progress), TrainError> {
+    let mut pis = build_policies(cfg, d, a)?;
+    let (norm, progress) = state::load_policy(ckpt, &mut pis, d)?;
+    let members = pis
+        .into_iter()
+        .map(|pi| Member {
+            pi,
+            norm: norm.clone(),
+        })
+        .collect();
+    Ok((members, progress))
+}
+
 /// Loads the `which` checkpoint of the run in `member` as an ensemble member beside a policy of
 /// `env` with `d` observation and `a` action dimensions, or an error naming the member and what
-/// differs; with the iteration it was saved at.
+/// differs; with the iteration it was saved at. A run of several policy networks
+/// (`pi.members`) gives them all.
 fn load_member(
     member: &Path,
     env: &str,
     which: &str,
     d: usize,
     a: usize,
-) -> Result<(Member, MemberInfo), TrainError> {
+) -> Result<(Vec<Member>, MemberInfo), TrainError> {
     let cfg = read_run_config(member)?;
     if cfg.env != env {
         return Err(TrainError::Corrupt(format!(
@@ -379,14 +403,13 @@ fn load_member(
             cfg.env
         )));
     }
-    let mut pi = build_policy(&cfg, d, a)?;
-    let (norm, progress) = state::load_policy(&checkpoint_dir(member, which)?, &mut pi, d)?;
+    let (members, progress) = load_policies(&cfg, &checkpoint_dir(member, which)?, d, a)?;
     let info = MemberInfo {
         dir: member.display().to_string(),
         checkpoint: which.to_string(),
         iteration: progress.iteration,
     };
-    Ok((Member { pi, norm }, info))
+    Ok((members, info))
 }
 
 /// [`evaluate_at`] of the `which` checkpoint of the run in `dir` together with `members` (run
@@ -409,22 +432,27 @@ fn evaluate_with(
         let s = venv.action_space();
         (s.low.clone(), s.high.clone())
     };
-    let mut pi = build_policy(&cfg, d, a)?;
-    let (norm, progress) = state::load_policy(&ckpt, &mut pi, d)?;
+    // DIR's pi is the ensemble's first member (with its run's other policy networks, if
+    // `pi.members` asked for several); alone, it is the whole of it.
+    let (mut policies, progress) = load_policies(&cfg, &ckpt, d, a)?;
+    let norm = policies[0].norm.clone();
+    if precision.is_some() && policies.len() > 1 {
+        return Err(TrainError::Corrupt(format!(
+            "{}: `pi.members` is {}: the low-latency predictor (--precision) runs one policy \
+             network, not several acting as one",
+            dir.join(files::CONFIG).display(),
+            cfg.pi.members
+        )));
+    }
     // One thread: the environments' workers need the other core between calls.
     let mut fast = match precision {
-        Some(p) => Some(FastPredictor::new(pi.network_mut(), p, 1)?),
+        Some(p) => Some(FastPredictor::new(policies[0].pi.network_mut(), p, 1)?),
         None => None,
     };
-    // DIR's pi is the ensemble's first member; alone, it is the whole of it.
-    let mut policies = vec![Member {
-        pi,
-        norm: norm.clone(),
-    }];
     let mut infos = Vec::new();
     for &(m, member_which) in members {
         let (member, info) = load_member(m, &cfg.env, member_which, d, a)?;
-        policies.push(member);
+        policies.extend(member);
         infos.push(info);
     }
     let eps = rollout(
@@ -528,6 +556,7 @@ fn evaluate_with(
         state_distance,
         expert_state_distance,
         members: infos,
+        networks: policies.len(),
     })
 }
 
@@ -560,7 +589,7 @@ fn state_distances(
 /// order: what a run plays to check a new best checkpoint (`selection_episodes`).
 pub(crate) fn episode_ps(
     venv: &mut VecEnv,
-    pi: &mut Network<f32>,
+    mut act: impl FnMut(&[f32]) -> Result<Vec<f64>, NnError>,
     norm: &Normaliser,
     refs: &References,
     episodes: usize,
@@ -570,13 +599,7 @@ pub(crate) fn episode_ps(
         venv,
         episodes,
         seed,
-        |obs, _| {
-            let x = norm.apply_f64(obs);
-            let out = pi
-                .predict(&x)
-                .map_err(|e| RolloutError::Policy(e.to_string()))?;
-            Ok(out.iter().map(|&v| f64::from(v)).collect())
-        },
+        |obs, _| act(&norm.apply_f64(obs)).map_err(|e| RolloutError::Policy(e.to_string())),
         None,
     )?;
     Ok(eps
@@ -585,15 +608,45 @@ pub(crate) fn episode_ps(
         .collect())
 }
 
-/// The directory of the run's `which` checkpoint (`best` or `last`), or an error naming it.
+/// The directory of the run's `which` checkpoint (`best`, `last`, or a snapshot's
+/// `top/iter-NNNN`), or an error naming it (for a snapshot, with those the run kept).
 pub(crate) fn checkpoint_dir(dir: &Path, which: &str) -> Result<std::path::PathBuf, TrainError> {
     let ckpt_dir = dir.join(files::CHECKPOINTS).join(which);
     state::resolve(&ckpt_dir).ok_or_else(|| {
-        TrainError::Corrupt(format!(
-            "{}: no checkpoint (has the run finished an iteration?)",
-            ckpt_dir.display()
-        ))
+        if which.starts_with(&format!("{}/", super::snapshots::TOP)) {
+            let kept = kept_snapshot_folders(dir);
+            TrainError::Corrupt(format!(
+                "{}: no such snapshot; the run kept {} (trained with `snapshots`, the policies \
+                 of its iterations with the highest rollout P)",
+                ckpt_dir.display(),
+                if kept.is_empty() {
+                    "none".to_string()
+                } else {
+                    kept.join(", ")
+                }
+            ))
+        } else {
+            TrainError::Corrupt(format!(
+                "{}: no checkpoint (has the run finished an iteration?)",
+                ckpt_dir.display()
+            ))
+        }
     })
+}
+
+/// The snapshot checkpoints (`top/iter-NNNN`) in the run directory `dir`, sorted.
+fn kept_snapshot_folders(dir: &Path) -> Vec<String> {
+    let top = dir.join(files::CHECKPOINTS).join(super::snapshots::TOP);
+    let mut names: Vec<String> = std::fs::read_dir(top)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .map(|n| format!("{}/{n}", super::snapshots::TOP))
+        .collect();
+    names.sort();
+    names
 }
 
 #[cfg(test)]
@@ -677,6 +730,43 @@ mod tests {
         // One member is that member alone.
         let one = ensemble_actions(&mut members[..1], &obs, &low, &high).unwrap();
         assert_eq!(one, alone[0]);
+    }
+
+    #[test]
+    fn a_run_s_policy_networks_act_as_their_ensemble_and_one_acts_unclipped() {
+        let (d, a) = (3, 2);
+        let norm = Normaliser {
+            mean: vec![0.0, 1.0, -2.0],
+            std: vec![1.0, 0.5, 4.0],
+        };
+        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
+        let x = norm.apply_f64(&obs);
+        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
+        let nets = |members: usize| state::Nets {
+            m: None,
+            pi: tiny(d, a, 10),
+            pi_average: None,
+            pi_members: (1..members).map(|k| tiny(d, a, 10 + k as u64)).collect(),
+            d: None,
+        };
+        // Several: exactly what `cilo eval --ensemble` computes for the same networks.
+        let mut members: Vec<Member> = (0..3)
+            .map(|k| Member {
+                pi: tiny(d, a, 10 + k as u64),
+                norm: norm.clone(),
+            })
+            .collect();
+        let want = ensemble_actions(&mut members, &obs, &low, &high).unwrap();
+        assert_eq!(nets(3).act(&x, &low, &high).unwrap(), want);
+        // One: its raw outputs (the rollout clips them), as a run with one pi always acted.
+        let raw: Vec<f64> = tiny(d, a, 10)
+            .predict(&x)
+            .unwrap()
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        assert!(raw.iter().step_by(a).any(|v| v.abs() > 0.05), "{raw:?}");
+        assert_eq!(nets(1).act(&x, &low, &high).unwrap(), raw);
     }
 
     #[test]

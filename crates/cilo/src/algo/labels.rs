@@ -11,7 +11,7 @@ use super::eval::checkpoint_dir;
 use super::expert_starts::replay_error;
 use super::state;
 use super::steps::label_expert;
-use super::trainer::{build_inverse_model, build_policy, dataset_transitions, open_run};
+use super::trainer::{build_inverse_model, dataset_transitions, open_run};
 use super::TrainError;
 use crate::config::Method;
 
@@ -84,14 +84,10 @@ pub fn label_report(dir: &Path, which: &str) -> Result<LabelReport, TrainError> 
     let (norm, progress) = state::load_inverse_model(&ckpt, &mut m, d)?;
     let pairs = dataset_transitions(&expert, 0..expert.len());
     let labels = label_expert(&mut m, &pairs, &norm)?;
-    let mut pi = build_policy(&cfg, d, a)?;
-    let (pi_norm, _) = state::load_policy(&ckpt, &mut pi, d)?;
-    let pi_actions: Vec<f64> = pi
-        .predict(&pi_norm.apply_f64(&expert.states))
-        .map_err(|e| TrainError::Corrupt(format!("{}: pi: {e}", ckpt.display())))?
-        .iter()
-        .map(|&v| f64::from(v))
-        .collect();
+    let (mut pis, _) = super::eval::load_policies(&cfg, &ckpt, d, a)?;
+    let pi_actions =
+        super::eval::ensemble_actions(&mut pis, &expert.states, &space.low, &space.high)
+            .map_err(|e| TrainError::Corrupt(format!("{}: pi: {e}", ckpt.display())))?;
     let clip = |rows: &[f64]| -> Vec<f64> {
         rows.chunks_exact(a)
             .flat_map(|r| {

@@ -5,9 +5,12 @@
 //! `m.adam.safetensors` (and pi's, D's: Adam's step count and moments), `is.npz` (the agent
 //! transitions `I_s`), `normaliser.npz` and `state.json`. With an average of pi's weights
 //! (`pi.average`), `pi.safetensors` holds the average (the policy that acts) and
-//! `pi.train.safetensors` the weights pi's training continues from. A policy checkpoint
+//! `pi.train.safetensors` the weights pi's training continues from. With several policy
+//! networks (`pi.members`), the second and later are `pi.1.safetensors`, `pi.2.safetensors`
+//! and so on (with their `pi.1.adam.safetensors`...). A policy checkpoint
 //! ([`Contents::Policy`], the run's `best`) holds only what evaluating it and diagnosing its
-//! labels read: `pi.safetensors`, `m.safetensors`, `normaliser.npz` and `state.json`. Either is
+//! labels read: `pi.safetensors` (and the other members'), `m.safetensors`, `normaliser.npz`
+//! and `state.json`. Either is
 //! written to a temporary directory, then renamed into place, so a kill at any moment leaves
 //! either the old checkpoint or the new one.
 
@@ -17,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::transitions::{Normaliser, Transitions};
 use crate::io::{read_npz, write_npz, write_npz_views, ArrayData, NpyArray, NpyView};
-use crate::nn::{checkpoint, Model, Network};
+use crate::nn::{checkpoint, Model, Network, NnError};
 
 /// The three networks.
 pub struct Nets {
@@ -28,6 +31,9 @@ pub struct Nets {
     /// The running average of pi's weights over iterations, when `pi.average` asks for one
     /// (after the first iteration): then it, not `pi`, is the policy that acts.
     pub pi_average: Option<Network<f32>>,
+    /// The policy networks after the first, when `pi.members` asks for more than one: then
+    /// the policy that acts is the mean of all their clipped actions ([`Nets::act`]).
+    pub pi_members: Vec<Model<f32>>,
     /// Discriminator (absent for methods without one).
     pub d: Option<Model<f32>>,
 }
@@ -40,6 +46,46 @@ impl Nets {
             Some(avg) => avg,
             None => self.pi.network_mut(),
         }
+    }
+
+    /// The actions of the policy that acts for the normalised observation rows `x` (`(n, d)`
+    /// row-major). One network: its outputs as they are (the rollout clips them to the box
+    /// `[low, high]`). Several (`pi.members`): the mean over the networks of each one's output
+    /// clipped to the box.
+    pub fn act(&mut self, x: &[f32], low: &[f64], high: &[f64]) -> Result<Vec<f64>, NnError> {
+        if self.pi_members.is_empty() {
+            let out = self.acting_policy().predict(x)?;
+            return Ok(out.iter().map(|&v| f64::from(v)).collect());
+        }
+        let a = low.len();
+        let mut sum: Vec<f64> = Vec::new();
+        let count = 1 + self.pi_members.len();
+        let networks = std::iter::once(&mut self.pi).chain(self.pi_members.iter_mut());
+        for pi in networks {
+            let y = pi.predict(x)?;
+            sum.resize(y.len(), 0.0);
+            for (k, (s, &v)) in sum.iter_mut().zip(y.iter()).enumerate() {
+                *s += f64::from(v).clamp(low[k % a], high[k % a]);
+            }
+        }
+        Ok(sum.into_iter().map(|s| s / count as f64).collect())
+    }
+
+    /// Frees the scratch buffers of the networks that act.
+    pub fn release_acting_buffers(&mut self) {
+        self.acting_policy().release_buffers();
+        for pi in &mut self.pi_members {
+            pi.release_buffers();
+        }
+    }
+}
+
+/// The file of policy network `j` (0: the first, `pi`) of a checkpoint, without its extension.
+pub fn member_key(j: usize) -> String {
+    if j == 0 {
+        "pi".to_string()
+    } else {
+        format!("pi.{j}")
     }
 }
 
@@ -121,12 +167,16 @@ pub fn save(
     let old = parent.join(format!(".{name}.old"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| fail(&tmp, e))?;
-    let models = [
-        ("m", nets.m.as_ref()),
-        ("pi", Some(&nets.pi)),
-        ("d", nets.d.as_ref()),
+    let mut models = vec![
+        ("m".to_string(), nets.m.as_ref()),
+        ("pi".to_string(), Some(&nets.pi)),
+        ("d".to_string(), nets.d.as_ref()),
     ];
+    for (j, member) in nets.pi_members.iter().enumerate() {
+        models.push((member_key(j + 1), Some(member)));
+    }
     for (key, model) in models {
+        let key = key.as_str();
         let Some(model) = model.filter(|_| full || key != "d") else {
             continue;
         };
@@ -235,14 +285,18 @@ pub fn load(
     obs_dim: usize,
     act_dim: usize,
 ) -> Result<(AgentData, Normaliser, Progress), CheckpointError> {
-    let models = [
-        ("m", nets.m.as_mut()),
-        ("pi", Some(&mut nets.pi)),
-        ("d", nets.d.as_mut()),
+    let mut models = vec![
+        ("m".to_string(), nets.m.as_mut()),
+        ("pi".to_string(), Some(&mut nets.pi)),
+        ("d".to_string(), nets.d.as_mut()),
     ];
+    for (j, member) in nets.pi_members.iter_mut().enumerate() {
+        models.push((member_key(j + 1), Some(member)));
+    }
     let averaged = dir.join(PI_TRAIN).exists();
     let mut pi_average = None;
     for (key, model) in models {
+        let key = key.as_str();
         if let Some(model) = model {
             let file = dir.join(format!("{key}.safetensors"));
             if key == "pi" && averaged {
@@ -311,15 +365,18 @@ pub fn load(
     Ok((data, norm, progress))
 }
 
-/// Loads only pi's weights from the checkpoint in `dir` (no optimizer state, no M, D or I_s:
-/// what evaluating a policy needs) and returns the normaliser and the counters.
+/// Loads only the policy networks' weights from the checkpoint in `dir` into `pis` (the first
+/// from `pi.safetensors`, the others from `pi.1.safetensors`...; no optimizer state, no M, D
+/// or I_s: what evaluating a policy needs) and returns the normaliser and the counters.
 pub fn load_policy(
     dir: &Path,
-    pi: &mut Model<f32>,
+    pis: &mut [Model<f32>],
     obs_dim: usize,
 ) -> Result<(Normaliser, Progress), CheckpointError> {
-    checkpoint::load_into(pi.network_mut(), &dir.join("pi.safetensors"))
-        .map_err(|e| fail(dir, e))?;
+    for (j, pi) in pis.iter_mut().enumerate() {
+        let file = dir.join(format!("{}.safetensors", member_key(j)));
+        checkpoint::load_into(pi.network_mut(), &file).map_err(|e| fail(dir, e))?;
+    }
     read_normaliser_and_progress(dir, obs_dim)
 }
 

@@ -343,9 +343,17 @@ impl Trainer {
             return Ok(row.p_mean);
         }
         let seed = super::cilo::rng_seed(self.cfg.seed, row.iteration, super::cilo::RNG_SELECTION);
-        let pi = self.nets.acting_policy();
-        let ps = super::eval::episode_ps(&mut self.venv, pi, &self.norm, &self.refs, n, seed)?;
-        self.nets.acting_policy().release_buffers();
+        let nets = &mut self.nets;
+        let (low, high) = (&self.bounds.0, &self.bounds.1);
+        let ps = super::eval::episode_ps(
+            &mut self.venv,
+            |x| nets.act(x, low, high),
+            &self.norm,
+            &self.refs,
+            n,
+            seed,
+        )?;
+        self.nets.release_acting_buffers();
         let r = self.cfg.rollout_episodes as f64;
         let score = (row.p_mean * r + ps.iter().sum::<f64>()) / (r + n as f64);
         let dir = self.dir.clone();
@@ -519,9 +527,23 @@ fn loss_of(l: CfgLoss) -> Loss {
 /// Parameters at least this large keep D's Adam moments in a file (16M elements = 64 MB each).
 const D_FILE_STATE_MIN: usize = 1 << 24;
 
-/// The policy pi of a run's configuration, freshly initialised (what [`build_nets`] builds for
-/// pi, alone: evaluating a checkpoint needs nothing else).
-pub fn build_policy(cfg: &Config, d: usize, a: usize) -> Result<Model<f32>, TrainError> {
+/// The policy networks of a run's configuration (one, or `pi.members`), freshly initialised:
+/// what [`build_nets`] builds for pi, alone (evaluating a checkpoint needs nothing else).
+pub fn build_policies(cfg: &Config, d: usize, a: usize) -> Result<Vec<Model<f32>>, TrainError> {
+    (0..cfg.pi.members.max(1))
+        .map(|j| build_policy_member(cfg, d, a, j))
+        .collect()
+}
+
+/// Policy network `j` of a run's configuration, freshly initialised. The first is seeded as a
+/// run with one pi always was; each other one from the same seed with `j` in its top bits, so
+/// no two networks of any runs' seeds start alike.
+fn build_policy_member(
+    cfg: &Config,
+    d: usize,
+    a: usize,
+    j: usize,
+) -> Result<Model<f32>, TrainError> {
     let mut pi_train = TrainConfig::new(loss_of(cfg.pi.loss), cfg.pi.lr);
     pi_train.loss_scale = cfg.pi.loss_scale;
     pi_train.micro_batch = (cfg.pi.micro_batch > 0).then_some(cfg.pi.micro_batch);
@@ -530,7 +552,7 @@ pub fn build_policy(cfg: &Config, d: usize, a: usize) -> Result<Model<f32>, Trai
     }
     let pi_net = NetConfig::policy(d, a)
         .with_hidden(cfg.pi.hidden)
-        .with_seed(cfg.seed.wrapping_mul(3) + 2);
+        .with_seed((cfg.seed.wrapping_mul(3) + 2) ^ ((j as u64) << 48));
     Ok(Model::new(pi_net, pi_train)?)
 }
 
@@ -553,7 +575,8 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
     } else {
         None
     };
-    let pi = build_policy(cfg, d, a)?;
+    let mut pi_members = build_policies(cfg, d, a)?;
+    let pi = pi_members.remove(0);
     let dnet = if uses_d {
         let mut net = match cfg.d.arch {
             DiscriminatorArch::Table1 => NetConfig::discriminator(sig_len),
@@ -576,6 +599,7 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         m,
         pi,
         pi_average: None,
+        pi_members,
         d: dnet,
     })
 }

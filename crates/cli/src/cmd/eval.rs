@@ -12,8 +12,9 @@ pub struct Args {
     /// Episodes to roll out.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
-    /// Which checkpoint: `best` or `last`.
-    #[arg(long, default_value = "best", value_parser = ["best", "last"])]
+    /// Which checkpoint: `best`, `last`, or one snapshot of a run trained with `snapshots`,
+    /// `top/iter-NNNN` (the policy after iteration NNNN, as `checkpoints/top/` names it).
+    #[arg(long, default_value = "best", value_parser = checkpoint_name)]
     checkpoint: String,
     /// Worker threads (default: all cores).
     #[arg(long)]
@@ -46,6 +47,22 @@ pub struct Args {
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+/// `--checkpoint`'s value: `best`, `last` or `top/iter-` and digits; nothing else, so that no
+/// value reaches outside the run's `checkpoints/`.
+fn checkpoint_name(s: &str) -> Result<String, String> {
+    let snapshot = s
+        .strip_prefix("top/iter-")
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+    if matches!(s, "best" | "last") || snapshot {
+        Ok(s.to_string())
+    } else {
+        Err(format!(
+            "expected `best`, `last` or a snapshot `top/iter-NNNN` (a folder of the run's \
+             checkpoints/top/), got `{s}`"
+        ))
+    }
 }
 
 /// Runs `cilo eval`.
@@ -100,6 +117,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{} checkpoint (after {} iterations), {} episodes, {} weights:",
             e.checkpoint, e.iteration, e.episodes, e.precision
         );
+        if e.networks > e.members.len() + 1 {
+            println!(
+                "  {} policy networks acting as one (`pi.members`, and any --ensemble runs'): the mean of their actions, each clipped to the action box",
+                e.networks
+            );
+        }
         if !e.members.is_empty() {
             let others: Vec<String> = e
                 .members
@@ -284,4 +307,28 @@ fn per_dim(v: &[f64]) -> String {
         .map(|x| format!("{x:.3}"))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::checkpoint_name;
+
+    #[test]
+    fn a_checkpoint_is_best_last_or_a_snapshot_and_nothing_outside_checkpoints() {
+        for good in ["best", "last", "top/iter-0007", "top/iter-12345"] {
+            assert_eq!(checkpoint_name(good).unwrap(), good);
+        }
+        for bad in [
+            "",
+            "top",
+            "top/iter-",
+            "top/iter-12a",
+            "../best",
+            "top/../../x",
+            "Best",
+        ] {
+            let e = checkpoint_name(bad).unwrap_err();
+            assert!(e.contains("top/iter-NNNN") && e.contains(bad), "{bad}: {e}");
+        }
+    }
 }
