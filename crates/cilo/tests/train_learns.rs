@@ -482,6 +482,8 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
                 ckpt.join(format!("pi.{ext}")),
             )
             .unwrap();
+            // The other network goes: a checkpoint holds no more networks than its settings.
+            let _ = std::fs::remove_file(ckpt.join(format!("pi.1.{ext}")));
         }
         copy
     };
@@ -505,7 +507,21 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
     );
     std::fs::remove_file(dir.join("checkpoints/best/pi.1.safetensors")).unwrap();
     let err = evaluate(&dir, "best", 2, 1).unwrap_err().to_string();
-    assert!(err.contains("pi.1.safetensors"), "{err}");
+    assert!(
+        err.contains("pi.1.safetensors") && err.contains("pi.members"),
+        "{err}"
+    );
+    // A checkpoint holding more networks than its settings say is refused, not read in part.
+    std::fs::copy(
+        second.join("checkpoints/best/pi.safetensors"),
+        first.join("checkpoints/best/pi.1.safetensors"),
+    )
+    .unwrap();
+    let err = evaluate(&first, "best", 2, 1).unwrap_err().to_string();
+    assert!(
+        err.contains("pi.1.safetensors") && err.contains("pi.members"),
+        "{err}"
+    );
 }
 
 /// Copies the directory `from` (files and folders) to `to`.

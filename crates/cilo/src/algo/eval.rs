@@ -74,8 +74,9 @@ pub struct Evaluation {
     /// The other runs whose policies acted with this one as an ensemble (the mean of their
     /// actions, [`evaluate_ensemble`]); empty for a policy alone.
     pub members: Vec<MemberInfo>,
-    /// How many policy networks acted as one: 1 for a run with one pi alone; a run of
-    /// `pi.members` counts each of its networks, as does each member run of an ensemble.
+    /// How many policy networks acted: 1 for a run with one pi alone; a run of `pi.members`
+    /// counts each of its networks, as does each member run of an ensemble (where a run
+    /// weighs as one whatever its networks).
     pub networks: usize,
 }
 
@@ -224,8 +225,10 @@ pub fn action_rms(rows: &[f64], a: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Evaluates the `which` checkpoint (`best` or `last`) of the run in `dir` on `episodes` fresh
-/// episodes (seeds disjoint from training's), on `threads` threads.
+/// Evaluates the `which` checkpoint (`best`, `last` or a snapshot's `top/iter-NNNN`) of the run
+/// in `dir` on `episodes` fresh episodes (seeds disjoint from training's), on `threads`
+/// threads. A run of several policy networks (`pi.members`) acts with the mean of their
+/// clipped actions.
 pub fn evaluate(
     dir: &Path,
     which: &str,
@@ -251,9 +254,10 @@ pub fn evaluate_at(
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
 /// actions that the pi of the run in `dir` and the pis of the runs in `members` would each take
 /// there (each through its own run's state normaliser, clipped to the action box, from the same
-/// `which` checkpoint). The episodes, references and expert are `dir`'s, so the figures compare
-/// with `evaluate(dir, ..)`'s on the same episodes. Every member must be a run of `dir`'s
-/// environment; a member given twice counts twice.
+/// `which` checkpoint). A run of several policy networks (`pi.members`) takes the mean of its
+/// networks' actions and counts once. The episodes, references and expert are `dir`'s, so the
+/// figures compare with `evaluate(dir, ..)`'s on the same episodes. Every member must be a run
+/// of `dir`'s environment; a member given twice counts twice.
 pub fn evaluate_ensemble(
     dir: &Path,
     members: &[&Path],
@@ -364,6 +368,28 @@ pub fn ensemble_actions(
     Ok(sum.into_iter().map(|s| s / count).collect())
 }
 
+/// The actions of an ensemble of runs: the mean over `runs` of each run's
+/// [`ensemble_actions`], so that every run counts once however many policy networks
+/// (`pi.members`) it has. With one network per run it is [`ensemble_actions`] of them all.
+fn runs_actions(
+    runs: &mut [Vec<Member>],
+    obs: &[f64],
+    low: &[f64],
+    high: &[f64],
+) -> Result<Vec<f64>, NnError> {
+    let mut sum: Vec<f64> = Vec::new();
+    for run in runs.iter_mut() {
+        let y = ensemble_actions(run, obs, low, high)?;
+        if sum.is_empty() {
+            sum = y;
+        } else {
+            sum.iter_mut().zip(&y).for_each(|(s, v)| *s += v);
+        }
+    }
+    let count = runs.len().max(1) as f64;
+    Ok(sum.into_iter().map(|s| s / count).collect())
+}
+
 /// The policy networks of the checkpoint `ckpt` of a run configured as `cfg` (one, or its
 /// `pi.members`), each with the run's normaliser, and the checkpoint's counters.
 pub(crate) fn load_policies(
@@ -434,9 +460,9 @@ fn evaluate_with(
     };
     // DIR's pi is the ensemble's first member (with its run's other policy networks, if
     // `pi.members` asked for several); alone, it is the whole of it.
-    let (mut policies, progress) = load_policies(&cfg, &ckpt, d, a)?;
-    let norm = policies[0].norm.clone();
-    if precision.is_some() && policies.len() > 1 {
+    let (mut own, progress) = load_policies(&cfg, &ckpt, d, a)?;
+    let norm = own[0].norm.clone();
+    if precision.is_some() && own.len() > 1 {
         return Err(TrainError::Corrupt(format!(
             "{}: `pi.members` is {}: the low-latency predictor (--precision) runs one policy \
              network, not several acting as one",
@@ -446,27 +472,30 @@ fn evaluate_with(
     }
     // One thread: the environments' workers need the other core between calls.
     let mut fast = match precision {
-        Some(p) => Some(FastPredictor::new(policies[0].pi.network_mut(), p, 1)?),
+        Some(p) => Some(FastPredictor::new(own[0].pi.network_mut(), p, 1)?),
         None => None,
     };
+    // One entry per run (or snapshot): each counts once in the ensemble's mean.
+    let mut runs = vec![own];
     let mut infos = Vec::new();
     for &(m, member_which) in members {
         let (member, info) = load_member(m, &cfg.env, member_which, d, a)?;
-        policies.extend(member);
+        runs.push(member);
         infos.push(info);
     }
+    let networks = runs.iter().map(Vec::len).sum::<usize>();
     let eps = rollout(
         &mut venv,
         episodes,
         cfg.seed.wrapping_add(1 << 40),
         |obs, _| {
             let policy = |e: NnError| RolloutError::Policy(e.to_string());
-            if policies.len() > 1 {
-                return ensemble_actions(&mut policies, obs, &low, &high).map_err(policy);
+            if networks > 1 {
+                return runs_actions(&mut runs, obs, &low, &high).map_err(policy);
             }
             let x = norm.apply_f64(obs);
             match fast.as_mut() {
-                None => Ok(policies[0]
+                None => Ok(runs[0][0]
                     .pi
                     .predict(&x)
                     .map_err(policy)?
@@ -556,7 +585,7 @@ fn evaluate_with(
         state_distance,
         expert_state_distance,
         members: infos,
-        networks: policies.len(),
+        networks,
     })
 }
 
@@ -767,6 +796,39 @@ mod tests {
             .collect();
         assert!(raw.iter().step_by(a).any(|v| v.abs() > 0.05), "{raw:?}");
         assert_eq!(nets(1).act(&x, &low, &high).unwrap(), raw);
+    }
+
+    #[test]
+    fn each_run_of_an_ensemble_counts_once_however_many_networks_it_has() {
+        let (d, a) = (3, 2);
+        let norm = Normaliser {
+            mean: vec![0.0, 1.0, -2.0],
+            std: vec![1.0, 0.5, 4.0],
+        };
+        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
+        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
+        let member = |k: u64| Member {
+            pi: tiny(d, a, 10 + k),
+            norm: norm.clone(),
+        };
+        let alone: Vec<Vec<f64>> = (0..3)
+            .map(|k| ensemble_actions(&mut [member(k)], &obs, &low, &high).unwrap())
+            .collect();
+        // A run of two networks beside a run of one: the first run's mean weighs a half.
+        let mut runs = vec![vec![member(0), member(1)], vec![member(2)]];
+        let got = runs_actions(&mut runs, &obs, &low, &high).unwrap();
+        for (i, g) in got.iter().enumerate() {
+            let want = ((alone[0][i] + alone[1][i]) / 2.0 + alone[2][i]) / 2.0;
+            assert!((g - want).abs() < 1e-12, "{got:?}");
+        }
+        let mut all: Vec<Member> = (0..3).map(member).collect();
+        assert_ne!(got, ensemble_actions(&mut all, &obs, &low, &high).unwrap());
+        // Runs of one network each: exactly the flat mean, as ensembles were computed before.
+        let mut ones: Vec<Vec<Member>> = (0..3).map(|k| vec![member(k)]).collect();
+        assert_eq!(
+            runs_actions(&mut ones, &obs, &low, &high).unwrap(),
+            ensemble_actions(&mut all, &obs, &low, &high).unwrap()
+        );
     }
 
     #[test]

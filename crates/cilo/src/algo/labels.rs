@@ -21,7 +21,7 @@ pub const LAUNCH_STEPS: usize = 50;
 /// M's labels against the expert's own actions (mean absolute errors, in action units).
 #[derive(Debug, Clone, Serialize)]
 pub struct LabelReport {
-    /// The checkpoint read (`best` or `last`).
+    /// The checkpoint read (`best`, `last` or a snapshot's `top/iter-NNNN`).
     pub checkpoint: String,
     /// The iteration it was saved at.
     pub iteration: usize,

@@ -22,7 +22,7 @@ use super::transitions::{Normaliser, Transitions};
 use crate::io::{read_npz, write_npz, write_npz_views, ArrayData, NpyArray, NpyView};
 use crate::nn::{checkpoint, Model, Network, NnError};
 
-/// The three networks.
+/// The networks of a run: M, pi (one network or `pi.members` of them) and D.
 pub struct Nets {
     /// Inverse dynamics model (absent for BC).
     pub m: Option<Model<f32>>,
@@ -39,9 +39,10 @@ pub struct Nets {
 }
 
 impl Nets {
-    /// The policy that acts (rolls out, is checkpointed as `pi.safetensors`, is evaluated): the
-    /// average of pi's weights if there is one, pi itself otherwise.
-    pub fn acting_policy(&mut self) -> &mut Network<f32> {
+    /// The first policy network as it acts (checkpointed as `pi.safetensors`): the average of
+    /// pi's weights if there is one, pi itself otherwise. With `pi.members` the others act
+    /// beside it, so actions come from [`Nets::act`], never from this alone.
+    fn acting_policy(&mut self) -> &mut Network<f32> {
         match self.pi_average.as_mut() {
             Some(avg) => avg,
             None => self.pi.network_mut(),
@@ -373,9 +374,30 @@ pub fn load_policy(
     pis: &mut [Model<f32>],
     obs_dim: usize,
 ) -> Result<(Normaliser, Progress), CheckpointError> {
+    let k = pis.len();
     for (j, pi) in pis.iter_mut().enumerate() {
         let file = dir.join(format!("{}.safetensors", member_key(j)));
+        if j > 0 && !file.exists() {
+            return Err(fail(
+                dir,
+                format!(
+                    "{} is missing, though the run's `pi.members` is {k} (config.toml)",
+                    file.display()
+                ),
+            ));
+        }
         checkpoint::load_into(pi.network_mut(), &file).map_err(|e| fail(dir, e))?;
+    }
+    let extra = dir.join(format!("{}.safetensors", member_key(k)));
+    if extra.exists() {
+        return Err(fail(
+            dir,
+            format!(
+                "{} is there, but the run's `pi.members` is {k} (config.toml): the checkpoint \
+                 holds more policy networks than the settings say",
+                extra.display()
+            ),
+        ));
     }
     read_normaliser_and_progress(dir, obs_dim)
 }

@@ -319,10 +319,6 @@ impl Trainer {
         Ok(())
     }
 
-    /// The score that decides whether the iteration of `row`, whose rollout P beats the best
-    /// so far, is the new best: that P, or with `selection_episodes` P over the rollout's
-    /// episodes and that many fresh ones (seeds of their own) together. The fresh episodes touch
-    /// nothing training reads.
     /// Writes the run as it stands (networks, data, normaliser and counters) to the checkpoint
     /// folder `dir`, holding `contents`.
     fn save(&self, dir: &Path, contents: state::Contents) -> Result<(), TrainError> {
@@ -337,6 +333,10 @@ impl Trainer {
         Ok(())
     }
 
+    /// The score that decides whether the iteration of `row`, whose rollout P beats the best
+    /// so far, is the new best: that P, or with `selection_episodes` P over the rollout's
+    /// episodes and that many fresh ones (seeds of their own) together. The fresh episodes touch
+    /// nothing training reads.
     fn selection_score(&mut self, row: &IterationMetrics) -> Result<f64, TrainError> {
         let n = self.cfg.selection_episodes;
         if n == 0 {
@@ -537,7 +537,7 @@ pub fn build_policies(cfg: &Config, d: usize, a: usize) -> Result<Vec<Model<f32>
 
 /// Policy network `j` of a run's configuration, freshly initialised. The first is seeded as a
 /// run with one pi always was; each other one from the same seed with `j` in its top bits, so
-/// no two networks of any runs' seeds start alike.
+/// no two networks of a run start alike, nor any two of runs whose seeds are below 2^46.
 fn build_policy_member(
     cfg: &Config,
     d: usize,

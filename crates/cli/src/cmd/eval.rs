@@ -119,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
         if e.networks > e.members.len() + 1 {
             println!(
-                "  {} policy networks acting as one (`pi.members`, and any --ensemble runs'): the mean of their actions, each clipped to the action box",
+                "  {} policy networks (`pi.members`): each run's networks act with the mean of their actions, each clipped to the action box, and count as one policy",
                 e.networks
             );
         }
@@ -135,7 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 })
                 .collect();
             println!(
-                "  an ensemble of {} policies, acting with the mean of their actions (each clipped to the action box): this run's and {}",
+                "  an ensemble of {} policies, acting with the mean of their actions (each clipped to the action box; each run or snapshot counts once): this run's and {}",
                 e.members.len() + 1,
                 others.join(", ")
             );
