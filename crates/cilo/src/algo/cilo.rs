@@ -154,9 +154,8 @@ impl Trainer {
         //    its own pass, with its own stream for the shuffle and the noise; the loss is their
         //    mean.
         let pi_lr = steps::policy_lr(&cfg.pi, it, cfg.iterations);
-        let networks = std::iter::once(&mut self.nets.pi).chain(self.nets.pi_members.iter_mut());
         let mut losses = Vec::new();
-        for (j, pi) in networks.enumerate() {
+        for (j, pi) in self.nets.policies_mut().enumerate() {
             let mut rng = rng_for(seed, it, policy_stream(j));
             pi.optimizer_mut().set_lr(pi_lr);
             losses.push(steps::train_policy(

@@ -356,13 +356,9 @@ pub fn ensemble_actions(
     low: &[f64],
     high: &[f64],
 ) -> Result<Vec<f64>, NnError> {
-    let a = low.len();
-    let mut sum = vec![0.0; obs.len() / members.first().map_or(1, |m| m.norm.mean.len()) * a];
+    let mut sum = Vec::new();
     for m in members.iter_mut() {
-        let y = m.pi.predict(&m.norm.apply_f64(obs))?;
-        for (k, (s, &v)) in sum.iter_mut().zip(y.iter()).enumerate() {
-            *s += f64::from(v).clamp(low[k % a], high[k % a]);
-        }
+        state::add_clipped(&mut sum, m.pi.predict(&m.norm.apply_f64(obs))?, low, high);
     }
     let count = members.len().max(1) as f64;
     Ok(sum.into_iter().map(|s| s / count).collect())
@@ -702,21 +698,28 @@ mod tests {
         Model::new(net, crate::nn::TrainConfig::new(crate::nn::Loss::Mse, 1e-3)).unwrap()
     }
 
+    /// What the ensemble tests share (3 observation and 2 action dimensions): a normaliser, two
+    /// observation rows and an action box whose first dimension is narrow, so that it clips.
+    fn ensemble_case() -> (Normaliser, [f64; 6], [f64; 2], [f64; 2]) {
+        let norm = Normaliser {
+            mean: vec![0.0, 1.0, -2.0],
+            std: vec![1.0, 0.5, 4.0],
+        };
+        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
+        (norm, obs, [-0.05, -1.0], [0.05, 1.0])
+    }
+
     #[test]
     fn an_ensemble_acts_with_the_mean_of_its_members_clipped_actions() {
         let (d, a) = (3, 2);
+        let (first, obs, low, high) = ensemble_case();
         let norms = [
-            Normaliser {
-                mean: vec![0.0, 1.0, -2.0],
-                std: vec![1.0, 0.5, 4.0],
-            },
+            first,
             Normaliser {
                 mean: vec![3.0, -1.0, 0.5],
                 std: vec![2.0, 3.0, 0.25],
             },
         ];
-        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
-        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
         // Each member alone, through its own normaliser, clipped.
         let alone: Vec<Vec<f64>> = norms
             .iter()
@@ -764,13 +767,8 @@ mod tests {
     #[test]
     fn a_run_s_policy_networks_act_as_their_ensemble_and_one_acts_unclipped() {
         let (d, a) = (3, 2);
-        let norm = Normaliser {
-            mean: vec![0.0, 1.0, -2.0],
-            std: vec![1.0, 0.5, 4.0],
-        };
-        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
+        let (norm, obs, low, high) = ensemble_case();
         let x = norm.apply_f64(&obs);
-        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
         let nets = |members: usize| state::Nets {
             m: None,
             pi: tiny(d, a, 10),
@@ -801,12 +799,7 @@ mod tests {
     #[test]
     fn each_run_of_an_ensemble_counts_once_however_many_networks_it_has() {
         let (d, a) = (3, 2);
-        let norm = Normaliser {
-            mean: vec![0.0, 1.0, -2.0],
-            std: vec![1.0, 0.5, 4.0],
-        };
-        let obs = [0.3, -1.2, 2.0, 1.5, 0.0, -0.7];
-        let (low, high) = ([-0.05, -1.0], [0.05, 1.0]);
+        let (norm, obs, low, high) = ensemble_case();
         let member = |k: u64| Member {
             pi: tiny(d, a, 10 + k),
             norm: norm.clone(),

@@ -58,18 +58,17 @@ impl Nets {
             let out = self.acting_policy().predict(x)?;
             return Ok(out.iter().map(|&v| f64::from(v)).collect());
         }
-        let a = low.len();
         let mut sum: Vec<f64> = Vec::new();
         let count = 1 + self.pi_members.len();
-        let networks = std::iter::once(&mut self.pi).chain(self.pi_members.iter_mut());
-        for pi in networks {
-            let y = pi.predict(x)?;
-            sum.resize(y.len(), 0.0);
-            for (k, (s, &v)) in sum.iter_mut().zip(y.iter()).enumerate() {
-                *s += f64::from(v).clamp(low[k % a], high[k % a]);
-            }
+        for pi in self.policies_mut() {
+            add_clipped(&mut sum, pi.predict(x)?, low, high);
         }
         Ok(sum.into_iter().map(|s| s / count as f64).collect())
+    }
+
+    /// The policy networks being trained, first `pi` then the other members (`pi.members`).
+    pub fn policies_mut(&mut self) -> impl Iterator<Item = &mut Model<f32>> {
+        std::iter::once(&mut self.pi).chain(self.pi_members.iter_mut())
     }
 
     /// Frees the scratch buffers of the networks that act.
@@ -78,6 +77,17 @@ impl Nets {
         for pi in &mut self.pi_members {
             pi.release_buffers();
         }
+    }
+}
+
+/// Adds the action rows `y` (row-major, `low.len()` per row), each value clipped to
+/// `[low, high]`, to `sum` (zeros of `y`'s length when empty): what a mean of several policies'
+/// clipped actions sums, here for `pi.members` and in `cilo eval`'s ensembles.
+pub(crate) fn add_clipped(sum: &mut Vec<f64>, y: &[f32], low: &[f64], high: &[f64]) {
+    let a = low.len();
+    sum.resize(y.len(), 0.0);
+    for (k, (s, &v)) in sum.iter_mut().zip(y).enumerate() {
+        *s += f64::from(v).clamp(low[k % a], high[k % a]);
     }
 }
 
