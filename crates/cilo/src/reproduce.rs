@@ -81,7 +81,8 @@ pub struct ResultRow {
     pub seeds: usize,
     /// Mean over seeds of each seed's best checkpoint's mean P (50 episodes).
     pub p_mean: f64,
-    /// Standard deviation of that over seeds.
+    /// Standard deviation of that over seeds, with divisor n (the population's, as numpy's
+    /// default).
     pub p_std: f64,
     /// Each seed's best checkpoint's mean P, in seed order.
     pub p_seeds: Vec<f64>,
@@ -97,7 +98,7 @@ pub struct ResultRow {
     pub p_last: f64,
     /// Mean AER over seeds.
     pub aer_mean: f64,
-    /// Standard deviation of AER over seeds.
+    /// Standard deviation of AER over seeds, with divisor n.
     pub aer_std: f64,
     /// The expert's return used by P.
     pub expert_return: f64,
@@ -767,7 +768,7 @@ fn write_results(
         machines(tabled).join("; ")
     ));
     md.push_str(
-        "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together.\n\n",
+        "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together. Every +- is the standard deviation over seeds with divisor n (numpy's default; over 3 seeds the sample standard deviation, divisor n - 1, is 1.22 times larger).\n\n",
     );
     md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
