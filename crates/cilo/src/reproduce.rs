@@ -768,7 +768,7 @@ fn write_results(
         machines(tabled).join("; ")
     ));
     md.push_str(
-        "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together. Every +- is the standard deviation over seeds with divisor n (numpy's default; over 3 seeds the sample standard deviation, divisor n - 1, is 1.22 times larger).\n\n",
+        "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together.\n\nEvery +- is the standard deviation over seeds with divisor n (numpy's default; over 3 seeds the sample standard deviation, divisor n - 1, is 1.22 times larger).\n\n",
     );
     md.push_str(
         "| task | method | seeds | P, best checkpoint (mean +- std over seeds) | AER | P, last iteration | expert / random return | iterations | iterations (env steps) to P >= 0.9 | wall time per run | peak memory |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
