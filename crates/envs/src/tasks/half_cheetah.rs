@@ -3,9 +3,10 @@
 use rand_chacha::ChaCha8Rng;
 
 use crate::env::RewardTerms;
-use crate::gym_env::{add_normal, add_uniform, control_cost, write_pos_vel, Task};
+use crate::gym_env::{add_normal, add_uniform, write_pos_vel, Task};
 use crate::params::{def, ParamDef, Params, Value};
 use crate::sim::Sim;
+use crate::tasks::planar::Progress;
 
 /// The keyword options and their Gymnasium defaults.
 pub(crate) const DEFS: &[ParamDef] = &[
@@ -20,8 +21,8 @@ pub(crate) const DEFS: &[ParamDef] = &[
 
 /// The HalfCheetah task: never terminates.
 pub(crate) struct HalfCheetah {
-    forward_reward_weight: f64,
-    ctrl_cost_weight: f64,
+    /// The forward reward and the control cost.
+    progress: Progress,
     reset_noise_scale: f64,
     exclude_x: bool,
 }
@@ -30,8 +31,7 @@ impl HalfCheetah {
     /// The task with the given options.
     pub fn new(p: &Params) -> Self {
         Self {
-            forward_reward_weight: p.f64("forward_reward_weight"),
-            ctrl_cost_weight: p.f64("ctrl_cost_weight"),
+            progress: Progress::new(p),
             reset_noise_scale: p.f64("reset_noise_scale"),
             exclude_x: p.bool("exclude_current_positions_from_observation"),
         }
@@ -65,14 +65,6 @@ impl Task for HalfCheetah {
         frame_skip: usize,
         dt: f64,
     ) -> (f64, bool, RewardTerms) {
-        let x_before = sim.qpos()[0];
-        sim.step(action, frame_skip, false);
-        let x_velocity = (sim.qpos()[0] - x_before) / dt;
-        let forward = self.forward_reward_weight * x_velocity;
-        let ctrl = control_cost(self.ctrl_cost_weight, action);
-        let mut terms = RewardTerms::default();
-        terms.push("reward_forward", forward);
-        terms.push("reward_ctrl", -ctrl);
-        (forward - ctrl, false, terms)
+        self.progress.step(sim, action, frame_skip, dt)
     }
 }

@@ -4,5 +4,6 @@ pub(crate) mod ant;
 pub(crate) mod half_cheetah;
 pub(crate) mod hopper;
 pub(crate) mod inverted_pendulum;
+pub(crate) mod planar;
 pub(crate) mod swimmer;
 pub(crate) mod walker2d;

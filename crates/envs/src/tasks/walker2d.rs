@@ -3,9 +3,10 @@
 use rand_chacha::ChaCha8Rng;
 
 use crate::env::RewardTerms;
-use crate::gym_env::{add_uniform, control_cost, write_pos_vel, Task};
+use crate::gym_env::{add_uniform, write_pos_vel, Task};
 use crate::params::{def, ParamDef, Params, Value};
 use crate::sim::Sim;
+use crate::tasks::planar::{Progress, Survival};
 
 /// The keyword options and their Gymnasium defaults.
 pub(crate) const DEFS: &[ParamDef] = &[
@@ -24,10 +25,10 @@ pub(crate) const DEFS: &[ParamDef] = &[
 
 /// The Walker2d task.
 pub(crate) struct Walker2d {
-    forward_reward_weight: f64,
-    ctrl_cost_weight: f64,
-    healthy_reward: f64,
-    terminate_when_unhealthy: bool,
+    /// The forward reward and the control cost.
+    progress: Progress,
+    /// The alive bonus and termination.
+    survival: Survival,
     healthy_z_range: (f64, f64),
     healthy_angle_range: (f64, f64),
     reset_noise_scale: f64,
@@ -38,10 +39,8 @@ impl Walker2d {
     /// The task with the given options.
     pub fn new(p: &Params) -> Self {
         Self {
-            forward_reward_weight: p.f64("forward_reward_weight"),
-            ctrl_cost_weight: p.f64("ctrl_cost_weight"),
-            healthy_reward: p.f64("healthy_reward"),
-            terminate_when_unhealthy: p.bool("terminate_when_unhealthy"),
+            progress: Progress::new(p),
+            survival: Survival::new(p),
             healthy_z_range: p.range("healthy_z_range"),
             healthy_angle_range: p.range("healthy_angle_range"),
             reset_noise_scale: p.f64("reset_noise_scale"),
@@ -84,18 +83,8 @@ impl Task for Walker2d {
         frame_skip: usize,
         dt: f64,
     ) -> (f64, bool, RewardTerms) {
-        let x_before = sim.qpos()[0];
-        sim.step(action, frame_skip, false);
-        let x_velocity = (sim.qpos()[0] - x_before) / dt;
-        let healthy = self.is_healthy(sim);
-        let forward = self.forward_reward_weight * x_velocity;
-        let survive = if healthy { self.healthy_reward } else { 0.0 };
-        let ctrl = control_cost(self.ctrl_cost_weight, action);
-        let reward = (forward + survive) - ctrl;
-        let mut terms = RewardTerms::default();
-        terms.push("reward_forward", forward);
-        terms.push("reward_ctrl", -ctrl);
-        terms.push("reward_survive", survive);
-        (reward, !healthy && self.terminate_when_unhealthy, terms)
+        let healthy = |s: &Sim| self.is_healthy(s);
+        self.progress
+            .step_alive(&self.survival, healthy, sim, action, frame_skip, dt)
     }
 }
