@@ -3,7 +3,8 @@
 use std::path::Path;
 
 use cilo::algo::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, label_report, Trainer,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, label_report, Episodes, Trainer,
+    EVAL_SEED_OFFSET,
 };
 use cilo::config::Config;
 use cilo::data::{collect_random, Dataset};
@@ -139,6 +140,40 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
         b.state_distance,
         e.state_distance
     );
+    // The evaluation episodes: by default from the run's seed + 2^40, episode k from that + k,
+    // so starting one seed later plays the same episodes shifted by one (the broken policy's
+    // returns differ from episode to episode); another first seed plays other episodes.
+    let seed: u64 = std::fs::read_to_string(tmp.path().join("broken/config.toml"))
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("seed = "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(b.first_seed, seed + EVAL_SEED_OFFSET);
+    let later = evaluate(
+        &tmp.path().join("broken"),
+        "best",
+        Episodes::from_seed(19, b.first_seed + 1),
+        2,
+    )
+    .unwrap();
+    assert_eq!(later.first_seed, b.first_seed + 1);
+    assert_eq!(later.returns[..], b.returns[1..]);
+    assert!(
+        b.returns.windows(2).any(|w| w[0] != w[1]),
+        "{:?}",
+        b.returns
+    );
+    let elsewhere = evaluate(
+        &tmp.path().join("broken"),
+        "best",
+        Episodes::from_seed(20, 7_000),
+        2,
+    )
+    .unwrap();
+    assert_eq!(elsewhere.first_seed, 7_000);
+    assert_ne!(elsewhere.returns, b.returns);
     // An ensemble acts with the mean of its policies' actions: a policy with itself is that
     // policy (the mean of two equal actions is the action, exactly); with the broken one it is
     // neither (its actions and states differ from both; the pendulum may stay up either way).

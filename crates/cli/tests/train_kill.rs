@@ -228,3 +228,53 @@ fn a_resumed_run_can_be_extended_and_change_how_it_continues_but_not_what_it_is(
         .collect();
     assert_eq!(admitted, ["6", "6", "6", "1"]);
 }
+
+/// `cilo eval --episode-seed N` plays the episodes from environment seed N on and says so; by
+/// default they start from the run's seed + 2^40; `--labels` rolls nothing out and refuses it.
+#[test]
+fn eval_names_the_seed_of_its_episodes_and_takes_another() {
+    let tmp = tempfile::tempdir().unwrap();
+    let expert = demo_expert_file(tmp.path());
+    let dir = tmp.path().join("run");
+    let out = train_for(&expert, &dir, 1).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let eval = |more: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_cilo"))
+            .arg("eval")
+            .arg(&dir)
+            .args(["--episodes", "3", "--threads", "1"])
+            .args(more)
+            .output()
+            .unwrap();
+        let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+        if out.status.success() {
+            Ok(text(&out.stdout))
+        } else {
+            Err(text(&out.stderr))
+        }
+    };
+    let json = |more: &[&str]| -> serde_json::Value {
+        let mut args = vec!["--json"];
+        args.extend_from_slice(more);
+        serde_json::from_str(&eval(&args).unwrap()).unwrap()
+    };
+    // The run's seed is 3 (`train_for`).
+    let default = json(&[]);
+    assert_eq!(default["first_seed"], (3u64 + (1u64 << 40)));
+    assert_eq!(default["episodes"], 3);
+    let own = json(&["--episode-seed", "11"]);
+    assert_eq!(own["first_seed"], 11);
+    let text = eval(&["--episode-seed", "11"]).unwrap();
+    assert!(
+        text.contains("3 episodes from environment seed 11"),
+        "{text}"
+    );
+    let e = eval(&["--labels", "--episode-seed", "11"]).unwrap_err();
+    assert!(e.contains("--episode-seed"), "{e}");
+    let e = eval(&["--episode-seed", "seven"]).unwrap_err();
+    assert!(e.contains("--episode-seed") && e.contains("seven"), "{e}");
+}

@@ -15,6 +15,52 @@ use super::TrainError;
 use crate::nn::{FastPredictor, Model, NnError, Precision};
 use envs::VecEnv;
 
+/// Added to a run's seed, the environment seed of its first evaluation episode, unless asked
+/// otherwise ([`Episodes::first_seed`]). Training's rollouts draw their seeds from the run's
+/// generator, so these episodes are not among them.
+pub const EVAL_SEED_OFFSET: u64 = 1 << 40;
+
+/// Which fresh episodes an evaluation plays: how many, and from which environment seed. Episode
+/// `k` of the first 50 (one per environment copy) is reset with seed `first + k`; episodes past
+/// 50 restart the copies without a new seed, continuing each copy's own generator.
+///
+/// A plain count (`Episodes::from(50)`) plays the run's own episodes, from seed `run seed +`
+/// [`EVAL_SEED_OFFSET`]: what `cilo reproduce` scores. Runs whose seeds are neighbours then
+/// share all but one of those start states; [`Episodes::first_seed`] picks a disjoint set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Episodes {
+    /// How many episodes (at least 1).
+    pub count: usize,
+    /// The seed of the first episode; `None`: the run's seed + [`EVAL_SEED_OFFSET`].
+    pub first_seed: Option<u64>,
+}
+
+impl Episodes {
+    /// `count` episodes from environment seed `first` on.
+    pub fn from_seed(count: usize, first: u64) -> Self {
+        Episodes {
+            count,
+            first_seed: Some(first),
+        }
+    }
+
+    /// The seed of the first episode for a run of seed `run_seed`.
+    pub fn first_for(&self, run_seed: u64) -> u64 {
+        self.first_seed
+            .unwrap_or_else(|| run_seed.wrapping_add(EVAL_SEED_OFFSET))
+    }
+}
+
+impl From<usize> for Episodes {
+    /// The run's own `count` episodes (from its seed + [`EVAL_SEED_OFFSET`]).
+    fn from(count: usize) -> Self {
+        Episodes {
+            count,
+            first_seed: None,
+        }
+    }
+}
+
 /// What `cilo eval` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct Evaluation {
@@ -24,6 +70,8 @@ pub struct Evaluation {
     pub iteration: usize,
     /// Episodes rolled out.
     pub episodes: usize,
+    /// The environment seed of the first episode (episode `k` of the first 50: this + `k`).
+    pub first_seed: u64,
     /// Mean P.
     pub p_mean: f64,
     /// Standard deviation of P.
@@ -226,13 +274,13 @@ pub fn action_rms(rows: &[f64], a: usize) -> Vec<f64> {
 }
 
 /// Evaluates the `which` checkpoint (`best`, `last` or a snapshot's `top/iter-NNNN`) of the run
-/// in `dir` on `episodes` fresh episodes (seeds disjoint from training's), on `threads`
-/// threads. A run of several policy networks (`pi.members`) acts with the mean of their
+/// in `dir` on `episodes` fresh episodes (a count: the run's own, from its seed +
+/// [`EVAL_SEED_OFFSET`]; or an [`Episodes`] with its own first seed), on `threads` threads. A run of several policy networks (`pi.members`) acts with the mean of their
 /// clipped actions.
 pub fn evaluate(
     dir: &Path,
     which: &str,
-    episodes: usize,
+    episodes: impl Into<Episodes>,
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
     evaluate_at(dir, which, episodes, threads, None)
@@ -244,11 +292,11 @@ pub fn evaluate(
 pub fn evaluate_at(
     dir: &Path,
     which: &str,
-    episodes: usize,
+    episodes: impl Into<Episodes>,
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    evaluate_with(dir, which, &[], episodes, threads, precision)
+    evaluate_with(dir, which, &[], episodes.into(), threads, precision)
 }
 
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
@@ -262,11 +310,11 @@ pub fn evaluate_ensemble(
     dir: &Path,
     members: &[&Path],
     which: &str,
-    episodes: usize,
+    episodes: impl Into<Episodes>,
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
     let members: Vec<(&Path, &str)> = members.iter().map(|&m| (m, which)).collect();
-    evaluate_with(dir, which, &members, episodes, threads, None)
+    evaluate_with(dir, which, &members, episodes.into(), threads, None)
 }
 
 /// [`evaluate`] of the snapshots of the run in `dir` (kept with `snapshots = K` in its settings)
@@ -278,12 +326,12 @@ pub fn evaluate_ensemble(
 pub fn evaluate_snapshots(
     dir: &Path,
     k: usize,
-    episodes: usize,
+    episodes: impl Into<Episodes>,
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
     let names = snapshot_names(dir, k)?;
     let members: Vec<(&Path, &str)> = names[1..].iter().map(|n| (dir, n.as_str())).collect();
-    evaluate_with(dir, &names[0], &members, episodes, threads, None)
+    evaluate_with(dir, &names[0], &members, episodes.into(), threads, None)
 }
 
 /// The checkpoint names (`top/iter-NNNN`) of the `k` snapshots with the highest rollout P of the
@@ -441,12 +489,14 @@ fn evaluate_with(
     dir: &Path,
     which: &str,
     members: &[(&Path, &str)],
-    episodes: usize,
+    episodes: Episodes,
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
     debug_assert!(members.is_empty() || precision.is_none());
     let (cfg, expert, _, refs) = open_run(dir)?;
+    let first_seed = episodes.first_for(cfg.seed);
+    let episodes = episodes.count;
     let ckpt = checkpoint_dir(dir, which)?;
     let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
@@ -483,7 +533,7 @@ fn evaluate_with(
     let eps = rollout(
         &mut venv,
         episodes,
-        cfg.seed.wrapping_add(1 << 40),
+        first_seed,
         |obs, _| {
             let policy = |e: NnError| RolloutError::Policy(e.to_string());
             if networks > 1 {
@@ -556,6 +606,7 @@ fn evaluate_with(
         checkpoint: which.to_string(),
         iteration: progress.iteration,
         episodes,
+        first_seed,
         p_mean,
         p_std,
         aer_mean,

@@ -16,7 +16,10 @@ pub mod trainer;
 pub mod transitions;
 
 pub use amend::{amend_run, FIXED_ON_RESUME};
-pub use eval::{evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, Evaluation};
+pub use eval::{
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, Episodes, Evaluation,
+    EVAL_SEED_OFFSET,
+};
 pub use labels::{label_report, LabelReport};
 pub use trainer::{rng_for, References, Trainer};
 

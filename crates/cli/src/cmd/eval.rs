@@ -12,6 +12,12 @@ pub struct Args {
     /// Episodes to roll out.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
+    /// The environment seed of the first episode (episode k of the first 50 starts from seed
+    /// N + k). Default: the run's seed + 2^40, the episodes `cilo reproduce` scores; runs with
+    /// neighbouring seeds then share all but one start state, so give each its own N (say
+    /// seed x 1000) to score seeds on disjoint episodes.
+    #[arg(long, value_name = "N")]
+    episode_seed: Option<u64>,
     /// Which checkpoint: `best`, `last`, or one snapshot of a run trained with `snapshots`,
     /// `top/iter-NNNN` (the policy after iteration NNNN, as `checkpoints/top/` names it).
     #[arg(long, default_value = "best", value_parser = checkpoint_name)]
@@ -29,7 +35,7 @@ pub struct Args {
     /// Instead of rolling pi out: how well the checkpoint's inverse model M labels the run's
     /// expert transitions (mean absolute errors against the expert's actions, at the action
     /// bounds and inside, at the episodes' launch and after).
-    #[arg(long, conflicts_with_all = ["episodes", "precision", "ensemble"])]
+    #[arg(long, conflicts_with_all = ["episodes", "episode_seed", "precision", "ensemble"])]
     labels: bool,
     /// Other runs of the same task whose policies act together with this one's: at every state
     /// the mean of the actions each would take (through its own run's state normaliser, clipped
@@ -90,32 +96,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.snapshots != Some(0),
         "--snapshots must be at least 1 (the number of the run's best iterations that act together)"
     );
+    let episodes = cilo::algo::Episodes {
+        count: args.episodes,
+        first_seed: args.episode_seed,
+    };
     let e = if let Some(k) = args.snapshots {
-        cilo::algo::evaluate_snapshots(&args.dir, k, args.episodes, threads)?
+        cilo::algo::evaluate_snapshots(&args.dir, k, episodes, threads)?
     } else if args.ensemble.is_empty() {
-        cilo::algo::evaluate_at(
-            &args.dir,
-            &args.checkpoint,
-            args.episodes,
-            threads,
-            precision,
-        )?
+        cilo::algo::evaluate_at(&args.dir, &args.checkpoint, episodes, threads, precision)?
     } else {
         let members: Vec<&std::path::Path> = args.ensemble.iter().map(|p| p.as_path()).collect();
-        cilo::algo::evaluate_ensemble(
-            &args.dir,
-            &members,
-            &args.checkpoint,
-            args.episodes,
-            threads,
-        )?
+        cilo::algo::evaluate_ensemble(&args.dir, &members, &args.checkpoint, episodes, threads)?
     };
     if args.json {
         println!("{}", json!(e));
     } else {
         println!(
-            "{} checkpoint (after {} iterations), {} episodes, {} weights:",
-            e.checkpoint, e.iteration, e.episodes, e.precision
+            "{} checkpoint (after {} iterations), {} episodes from environment seed {}, {} weights:",
+            e.checkpoint, e.iteration, e.episodes, e.first_seed, e.precision
         );
         if e.networks > e.members.len() + 1 {
             println!(
