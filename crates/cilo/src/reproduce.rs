@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
 use crate::algo::trainer::files;
-use crate::algo::{evaluate, evaluate_ensemble, TrainError, Trainer};
+use crate::algo::{evaluate, evaluate_ensemble, Episodes, TrainError, Trainer, EVAL_SEED_OFFSET};
 use crate::config::{Config, ConfigError, Method};
 use crate::data::{Dataset, Layout};
 use crate::run::machine::Machine;
@@ -45,6 +45,9 @@ pub struct Plan {
     pub experts: Vec<PathBuf>,
     /// Evaluation episodes per run.
     pub eval_episodes: usize,
+    /// Each seed on evaluation episodes of its own ([`Plan::episodes_for`]), instead of the
+    /// default's, under which neighbouring seeds share all but one start state.
+    pub disjoint_episodes: bool,
     /// Worker threads of each run.
     pub threads: usize,
     /// Runs trained at once (1: one after the other).
@@ -62,6 +65,28 @@ pub struct Plan {
     /// instead of refused. Such a run is not the run a fresh directory would give (the greedy
     /// tail and a falling learning rate follow the iteration count), so `results.md` names it.
     pub extend: bool,
+}
+
+/// With [`Plan::disjoint_episodes`], how far apart the first environment seeds of two
+/// neighbouring run seeds' evaluation episodes are.
+pub const DISJOINT_EPISODE_STRIDE: u64 = 1 << 20;
+
+impl Plan {
+    /// The evaluation episodes of the runs of seed `seed`: from environment seed `seed +`
+    /// [`EVAL_SEED_OFFSET`] (the default, what `cilo eval` plays), or with
+    /// `disjoint_episodes` from `EVAL_SEED_OFFSET + seed x` [`DISJOINT_EPISODE_STRIDE`], so that
+    /// no two seeds share a start state (seed 0's episodes are the same either way). Every
+    /// method of a seed plays the same episodes, so their differences stay paired.
+    pub fn episodes_for(&self, seed: u64) -> Episodes {
+        if self.disjoint_episodes {
+            Episodes::from_seed(
+                self.eval_episodes,
+                EVAL_SEED_OFFSET.wrapping_add(seed.wrapping_mul(DISJOINT_EPISODE_STRIDE)),
+            )
+        } else {
+            Episodes::from(self.eval_episodes)
+        }
+    }
 }
 
 /// A mean P curve: (task, method, points).
@@ -458,7 +483,12 @@ fn table_group(
         let secs = rows.iter().map(|r| r.secs_total).sum::<f64>();
         wall.push(secs);
         per_seed_curves.push(rows.iter().map(|r| r.p_mean).collect::<Vec<_>>());
-        let e = evaluate(&run.dir, "best", plan.eval_episodes, plan.threads)?;
+        let e = evaluate(
+            &run.dir,
+            "best",
+            plan.episodes_for(run.cfg.seed),
+            plan.threads,
+        )?;
         say(&format!(
             "{}: best checkpoint P {:.3} AER {:.1} ({secs:.0} s of training)",
             run.label, e.p_mean, e.aer_mean
@@ -473,7 +503,7 @@ fn table_group(
                 &first.dir,
                 &members,
                 "best",
-                plan.eval_episodes,
+                plan.episodes_for(first.cfg.seed),
                 plan.threads,
             )?;
             say(&format!(
@@ -493,8 +523,12 @@ fn table_group(
         }
         _ => None,
     };
-    let dirs: Vec<&Path> = group.runs.iter().map(|r| r.dir.as_path()).collect();
-    let snapshots = snapshot_rows::evaluate_row(&dirs, plan.eval_episodes, plan.threads);
+    let dirs: Vec<(&Path, Episodes)> = group
+        .runs
+        .iter()
+        .map(|r| (r.dir.as_path(), plan.episodes_for(r.cfg.seed)))
+        .collect();
+    let snapshots = snapshot_rows::evaluate_row(&dirs, plan.threads);
     let snapshots = match snapshots {
         Ok(Some(s)) => {
             say(&format!(
@@ -743,6 +777,17 @@ fn write_results(
         plan.seeds.start,
         plan.seeds.end - 1
     );
+    md.push_str(&if plan.disjoint_episodes {
+        format!(
+            "Each seed's best checkpoint is evaluated on {} episodes of its own (`--disjoint-episodes`): seed s's start from environment seed 2^40 + s x 2^20, so no two seeds share a start state; every method of a seed plays the same episodes.\n\n",
+            plan.eval_episodes
+        )
+    } else {
+        format!(
+            "Each seed's best checkpoint is evaluated on {} episodes from environment seed 2^40 + s (seed s's, as `cilo eval` plays them): neighbouring seeds share all but one start state (`--disjoint-episodes` gives each seed its own); every method of a seed plays the same episodes.\n\n",
+            plan.eval_episodes
+        )
+    });
     if !unfinished.is_empty() {
         md.push_str(&format!(
             "Tabled with `--table-only`; not trained or not finished, so not in the table: {}.\n\n",

@@ -2,9 +2,10 @@
 //! it was not started with (its results would be reported under the wrong ones), runs trained
 //! several at a time are the runs trained one by one, and a run another process holds is refused.
 
+use cilo::algo::{evaluate, Episodes, EVAL_SEED_OFFSET};
 use cilo::data::Layout;
 use cilo::demo::{demo_expert, DEMO_ENV};
-use cilo::reproduce::{reproduce, Plan};
+use cilo::reproduce::{reproduce, Plan, DISJOINT_EPISODE_STRIDE};
 
 fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
     Plan {
@@ -16,6 +17,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
         preset: "paper".to_string(),
         experts: vec![expert],
         eval_episodes: 2,
+        disjoint_episodes: false,
         threads: 1,
         overrides: [
             "random_pool.steps=2000",
@@ -581,6 +583,34 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     let p: f64 = cells[cells.len() - 4].parse().unwrap();
     assert!((p - s.p_mean).abs() < 1e-4, "{csv}");
     assert!(md.contains("Each run's snapshots as one policy"), "{md}");
+    assert!(
+        md.contains("from environment seed 2^40 + s (seed s's"),
+        "{md}"
+    );
+    // The same runs tabled on each seed's own episodes: seed 0's are the default's, seed 1's
+    // start 2^20 further on; the snapshots and the ensemble play the same ones.
+    let mut disjoint = with(0..2);
+    disjoint.disjoint_episodes = true;
+    disjoint.table_only = true;
+    let rows_disjoint = reproduce(&disjoint, &parts, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!(trained, 0);
+    let row = &rows_disjoint[0];
+    assert_eq!(row.episode_p[0], rows_parts[0].episode_p[0]);
+    let own = evaluate(
+        &seed_dir(&parts, 1),
+        "best",
+        Episodes::from_seed(2, EVAL_SEED_OFFSET + DISJOINT_EPISODE_STRIDE),
+        1,
+    )
+    .unwrap();
+    assert_eq!(row.p_seeds[1], own.p_mean);
+    assert_eq!(row.snapshots.as_ref().unwrap().episode_p, row.episode_p);
+    assert_eq!(row.ensemble.unwrap().p_mean, a.p_mean);
+    let md = std::fs::read_to_string(parts.join("results.md")).unwrap();
+    assert!(
+        md.contains("episodes of its own (`--disjoint-episodes`)"),
+        "{md}"
+    );
     // No seed, or no evaluation episode, is an error, not an empty table.
     let mut none = with(0..2);
     none.seeds = 2..2;

@@ -12,7 +12,7 @@ use super::intervals::{difference_interval, interval, Interval, Verdict};
 use super::ResultRow;
 use crate::algo::eval::kept_snapshots;
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
-use crate::algo::{evaluate_snapshots, TrainError};
+use crate::algo::{evaluate_snapshots, Episodes, TrainError};
 
 /// How a row's seeds do with their snapshots as one policy each.
 #[derive(Debug, Clone, Serialize)]
@@ -43,16 +43,15 @@ pub fn common_k(kept: &[usize]) -> Option<usize> {
     (k > 0).then_some(k)
 }
 
-/// Evaluates each run in `dirs` with its snapshots as one policy on `episodes` episodes (those
-/// of its best checkpoint's evaluation), as many for every run as the one that kept the fewest;
+/// Evaluates each run in `dirs` with its snapshots as one policy on its episodes (those of its
+/// best checkpoint's evaluation), as many for every run as the one that kept the fewest;
 /// `None` when one of them kept none.
 pub fn evaluate_row(
-    dirs: &[&Path],
-    episodes: usize,
+    dirs: &[(&Path, Episodes)],
     threads: usize,
 ) -> Result<Option<SnapshotFigures>, TrainError> {
     let mut kept = Vec::with_capacity(dirs.len());
-    for dir in dirs {
+    for (dir, _) in dirs {
         kept.push(kept_snapshots(dir)?.0.len());
     }
     let Some(k) = common_k(&kept) else {
@@ -60,7 +59,7 @@ pub fn evaluate_row(
     };
     let mut episode_p = Vec::with_capacity(dirs.len());
     let mut p_seeds = Vec::with_capacity(dirs.len());
-    for dir in dirs {
+    for &(dir, episodes) in dirs {
         let e = evaluate_snapshots(dir, k, episodes, threads)?;
         let refs = e.references;
         episode_p.push(

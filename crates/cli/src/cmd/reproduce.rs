@@ -34,6 +34,11 @@ pub struct Args {
     /// Evaluation episodes of each seed's best checkpoint.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
+    /// Evaluate each seed on episodes of its own (seed s's from environment seed 2^40 + s x
+    /// 2^20) instead of seed s's default ones (from 2^40 + s), which neighbouring seeds share
+    /// all but one of. Every method of a seed plays the same episodes either way.
+    #[arg(long)]
+    disjoint_episodes: bool,
     /// `key=value` overrides for every run, or `TASK:key=value` for one task's runs (repeatable),
     /// e.g. `--iterations 20 --set HalfCheetah-v5:iterations=30`.
     #[arg(long = "set", value_name = "[TASK:]KEY=VALUE")]
@@ -90,6 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         preset: args.preset,
         experts,
         eval_episodes: args.episodes,
+        disjoint_episodes: args.disjoint_episodes,
         threads,
         jobs: args.jobs,
         overrides: args.set,
