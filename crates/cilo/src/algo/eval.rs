@@ -16,8 +16,9 @@ use crate::nn::{FastPredictor, Model, NnError, Precision};
 use envs::VecEnv;
 
 /// Added to a run's seed, the environment seed of its first evaluation episode, unless asked
-/// otherwise ([`Episodes::first_seed`]). Training's rollouts draw their seeds from the run's
-/// generator, so these episodes are not among them.
+/// otherwise ([`Episodes::first_seed`]). Training's rollouts and selection episodes reset
+/// from seeds drawn by a generator keyed by the run's seed and iteration, so (but for a 64-bit
+/// collision) these episodes are none of theirs.
 pub const EVAL_SEED_OFFSET: u64 = 1 << 40;
 
 /// Which fresh episodes an evaluation plays: how many, and from which environment seed. Episode
