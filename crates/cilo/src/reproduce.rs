@@ -777,14 +777,18 @@ fn write_results(
         plan.seeds.start,
         plan.seeds.end - 1
     );
+    let (offset, stride) = (
+        EVAL_SEED_OFFSET.trailing_zeros(),
+        DISJOINT_EPISODE_STRIDE.trailing_zeros(),
+    );
     md.push_str(&if plan.disjoint_episodes {
         format!(
-            "Each seed's best checkpoint is evaluated on {} episodes of its own (`--disjoint-episodes`): seed s's start from environment seed 2^40 + s x 2^20, so no two seeds share a start state; every method of a seed plays the same episodes.\n\n",
+            "Each seed's best checkpoint is evaluated on {} episodes of its own (`--disjoint-episodes`): seed s's start from environment seed 2^{offset} + s x 2^{stride}, so no two seeds share a start state; every method of a seed plays the same episodes.\n\n",
             plan.eval_episodes
         )
     } else {
         format!(
-            "Each seed's best checkpoint is evaluated on {} episodes from environment seed 2^40 + s (seed s's, as `cilo eval` plays them): neighbouring seeds share all but one start state (`--disjoint-episodes` gives each seed its own); every method of a seed plays the same episodes.\n\n",
+            "Each seed's best checkpoint is evaluated on {} episodes from environment seed 2^{offset} + s (seed s's, as `cilo eval` plays them): neighbouring seeds share all but one start state (`--disjoint-episodes` gives each seed its own); every method of a seed plays the same episodes.\n\n",
             plan.eval_episodes
         )
     });

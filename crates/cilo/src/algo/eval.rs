@@ -276,8 +276,8 @@ pub fn action_rms(rows: &[f64], a: usize) -> Vec<f64> {
 
 /// Evaluates the `which` checkpoint (`best`, `last` or a snapshot's `top/iter-NNNN`) of the run
 /// in `dir` on `episodes` fresh episodes (a count: the run's own, from its seed +
-/// [`EVAL_SEED_OFFSET`]; or an [`Episodes`] with its own first seed), on `threads` threads. A run of several policy networks (`pi.members`) acts with the mean of their
-/// clipped actions.
+/// [`EVAL_SEED_OFFSET`]; or an [`Episodes`] with its own first seed), on `threads` threads.
+/// A run of several policy networks (`pi.members`) acts with the mean of their clipped actions.
 pub fn evaluate(
     dir: &Path,
     which: &str,

@@ -14,8 +14,8 @@ pub struct Args {
     episodes: usize,
     /// The environment seed of the first episode (episode k of the first 50 starts from seed
     /// N + k). Default: the run's seed + 2^40, the episodes `cilo reproduce` scores; runs with
-    /// neighbouring seeds then share all but one start state, so give each its own N (say
-    /// seed x 1000) to score seeds on disjoint episodes.
+    /// neighbouring seeds then share all but one start state. N = 2^40 + seed x 2^20 gives each
+    /// seed the episodes of its own that `cilo reproduce --disjoint-episodes` scores.
     #[arg(long, value_name = "N")]
     episode_seed: Option<u64>,
     /// Which checkpoint: `best`, `last`, or one snapshot of a run trained with `snapshots`,
