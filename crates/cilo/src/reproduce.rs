@@ -772,10 +772,9 @@ fn write_results(
             .join(", ")
     };
     let mut md = format!(
-        "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them. Seeds {} to {} of each task and method.\n\n",
+        "Preset `{}`; settings changed from it: {settings}. Each run's `config.toml` holds all of them. {} of each task and method.\n\n",
         plan.preset,
-        plan.seeds.start,
-        plan.seeds.end - 1
+        seeds_named(&plan.seeds),
     );
     let (offset, stride) = (
         EVAL_SEED_OFFSET.trailing_zeros(),
@@ -1096,9 +1095,24 @@ fn memory_cell(r: &ResultRow) -> String {
     }
 }
 
+/// The seeds of a plan as the table names them: "Seed 4" for one, "Seeds 0 to 2" for more.
+fn seeds_named(seeds: &std::ops::Range<u64>) -> String {
+    match seeds.end.saturating_sub(seeds.start) {
+        1 => format!("Seed {}", seeds.start),
+        _ => format!("Seeds {} to {}", seeds.start, seeds.end.saturating_sub(1)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_seed_is_named_alone_and_several_by_their_first_and_last() {
+        assert_eq!(seeds_named(&(2..3)), "Seed 2");
+        assert_eq!(seeds_named(&(0..3)), "Seeds 0 to 2");
+        assert_eq!(seeds_named(&(1..3)), "Seeds 1 to 2");
+    }
 
     fn row(peak_mb: f64, runs: usize, measured: usize, all: usize) -> ResultRow {
         ResultRow {
