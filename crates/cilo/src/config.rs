@@ -111,6 +111,20 @@ pub enum TargetBounds {
     Free,
 }
 
+/// Which transitions sigma, the spread of pi's exploration noise, is measured on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SigmaSource {
+    /// M's error on the whole validation data, `I_pre.val + I_s.val`: the paper. While `I_s` is
+    /// small the random pool's transitions, far from the expert's, dominate it.
+    #[default]
+    Validation,
+    /// M's error on the agent's own admitted transitions alone, `I_s.val`, once it holds any
+    /// (before that, as `validation`). An option beyond the paper: the noise then follows how
+    /// well M knows the states pi visits rather than the random pool's.
+    Agent,
+}
+
 /// Form of the discriminator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -245,6 +259,15 @@ pub struct PolicyConfig {
     /// `pi.1.safetensors`, `pi.2.safetensors` and so on. 1 (the default, the paper): one pi.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub members: usize,
+    /// Which transitions sigma, the spread of the exploration noise on pi's targets, is M's
+    /// error on: `validation` (the default, the paper) or `agent`, an option beyond the paper:
+    /// see [`SigmaSource`]. M's validation error in `metrics.csv` stays the whole set's.
+    #[serde(default, skip_serializing_if = "is_validation")]
+    pub sigma_from: SigmaSource,
+}
+
+fn is_validation(v: &SigmaSource) -> bool {
+    *v == SigmaSource::Validation
 }
 
 fn one() -> usize {
@@ -1122,6 +1145,25 @@ mod tests {
             e.contains("pi.target_bounds: unknown variant `wide`, expected `clip` or `free`"),
             "{e}"
         );
+        let e = Config::resolve(
+            "paper",
+            "Hopper-v5",
+            None,
+            &["pi.sigma_from=\"pool\"".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("pi.sigma_from: unknown variant `pool`, expected `validation` or `agent`"),
+            "{e}"
+        );
+        let c = Config::resolve(
+            "paper",
+            "Hopper-v5",
+            None,
+            &["pi.sigma_from=\"agent\"".into()],
+        );
+        assert_eq!(c.unwrap().pi.sigma_from, SigmaSource::Agent);
         let e = Config::resolve("paper", "Hopper-v5", None, &["m.batch=\"big\"".into()])
             .unwrap_err()
             .to_string();

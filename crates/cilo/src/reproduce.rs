@@ -628,7 +628,8 @@ struct StoredRun {
 /// Nor is the label search (`refine.*`) a setting of a BC run: BC learns the expert's own
 /// actions and has no labels to refine, so a preset that turns the search on for a task keeps
 /// that task's BC runs, nor are the recovery labels (`recovery.*`), which only a run with an
-/// inverse model makes. Nor is `pi.target_bounds` where the run's expert's actions all lie within
+/// inverse model makes, nor where sigma is measured (`pi.sigma_from`), which BC, without M,
+/// has none of. Nor is `pi.target_bounds` where the run's expert's actions all lie within
 /// the action bounds: BC does not explore, so its targets are those actions, clipped or not.
 fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredRun, TrainError> {
     let path = dir.join(files::CONFIG);
@@ -644,6 +645,7 @@ fn check_same_config(dir: &Path, asked: &Config, extend: bool) -> Result<StoredR
         asked.refine = Default::default();
         stored.recovery = Default::default();
         asked.recovery = Default::default();
+        asked.pi.sigma_from = stored.pi.sigma_from;
         if stored.pi.target_bounds != asked.pi.target_bounds
             && expert_actions_within_bounds(dir, &stored.env)?
         {

@@ -6,7 +6,7 @@ use cilo::algo::{
     evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, label_report, Episodes, Trainer,
     EVAL_SEED_OFFSET,
 };
-use cilo::config::Config;
+use cilo::config::{Config, SigmaSource};
 use cilo::data::{collect_random, Dataset};
 use cilo::demo::{demo_expert, run_demo, DEMO_ENV};
 use cilo::nn::Precision;
@@ -641,6 +641,46 @@ fn refined_labels_are_closer_to_the_expert_s_actions_and_resume_exactly() {
     // labels and the 40 recovery labels.
     let labels = data().0.len() as u64 + 40;
     assert!(with.env_steps >= without.env_steps + 2 * labels);
+}
+
+#[test]
+fn sigma_from_the_agent_s_transitions_waits_for_them_and_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.pi.sigma_from = SigmaSource::Agent;
+    let dir = resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert_eq!(
+        toml.matches("sigma_from = \"agent\"\n").count(),
+        1,
+        "{toml}"
+    );
+    // Two iterations each way. Iteration 0 has no I_s yet, so sigma is the validation data's
+    // error either way and the runs agree; from iteration 1 (I_s holds iteration 0's admitted
+    // episodes) the same M is measured on fewer transitions: M's validation error is the
+    // same, sigma and so pi's noisy targets are not.
+    let (expert, random) = data();
+    let two = |name: &str, cfg: Config| {
+        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run_for(2, |row| rows.push(row.clone())).unwrap();
+        rows
+    };
+    let agent = two("agent", cfg.clone());
+    cfg.pi.sigma_from = SigmaSource::Validation;
+    let validation = two("validation", cfg.clone());
+    let figures = |r: &cilo::run::metrics_log::IterationMetrics| {
+        [r.m_val_error, r.sigma, r.pi_loss, r.p_mean]
+    };
+    assert_eq!(figures(&agent[0]), figures(&validation[0]));
+    assert!(agent[0].admitted > 0, "iteration 0 admits its episodes");
+    assert_eq!(agent[1].m_val_error, validation[1].m_val_error);
+    assert_ne!(agent[1].sigma, validation[1].sigma);
+    assert_ne!(agent[1].pi_loss, validation[1].pi_loss);
+    // The paper's source is left out of config.toml, which reads as before the option.
+    let dir = tmp.path().join("validation");
+    let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(!toml.contains("sigma_from"), "{toml}");
 }
 
 /// The metrics of iteration 0 of `cfg` trained in `dir` on the demo's data.

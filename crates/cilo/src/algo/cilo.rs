@@ -20,7 +20,7 @@ use super::rollout::rollout;
 use super::steps::{self, mean_std, performance};
 use super::trainer::{rng_for, Trainer};
 use super::TrainError;
-use crate::config::Method;
+use crate::config::{Method, SigmaSource};
 use crate::run::metrics_log::IterationMetrics;
 
 /// Purposes of the per-iteration random streams.
@@ -51,7 +51,8 @@ impl Trainer {
         }
 
         // 1. Train M on I_pre.train + I_s.train; sigma is its per-dimension error on the
-        //    validation data (I_pre.val + I_s.val).
+        //    validation data (I_pre.val + I_s.val), or on I_s.val alone once it holds any
+        //    (`pi.sigma_from = "agent"`, an option beyond the paper).
 
         let clock = Instant::now();
         let mut sigma = None;
@@ -69,8 +70,11 @@ impl Trainer {
             )?;
             m.release_buffers();
             let val = [&self.pool.val, &self.agent.val];
-            let (per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;
+            let (mut per_dim, mae) = steps::inverse_model_error(m, &val, &self.norm)?;
             row.m_val_error = mae;
+            if cfg.pi.sigma_from == SigmaSource::Agent && !self.agent.val.is_empty() {
+                per_dim = steps::inverse_model_error(m, &[&self.agent.val], &self.norm)?.0;
+            }
             row.sigma = per_dim.iter().sum::<f64>() / per_dim.len() as f64;
             sigma = Some(per_dim);
         }
