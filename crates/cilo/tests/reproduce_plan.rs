@@ -131,6 +131,12 @@ fn a_run_with_the_same_settings_under_another_preset_is_the_same_run() {
     let rows = reproduce(&refined, &out, |_| {}, |_, _| trained += 1).unwrap();
     assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
     assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
+    // Nor where sigma is measured: BC has no M, so no sigma.
+    let mut agent = refined.clone();
+    agent.overrides.push("pi.sigma_from=\"agent\"".into());
+    let rows = reproduce(&agent, &out, |_| {}, |_, _| trained += 1).unwrap();
+    assert_eq!((trained, rows.len()), (0, 1), "the BC run is kept");
+    assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
     // Nor, for BC, whether its targets are clipped to the action bounds, where its expert's
     // actions all lie inside them (the demo's do): it learns them as they are either way.
     let mut free = refined.clone();
