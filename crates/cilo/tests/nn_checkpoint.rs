@@ -204,3 +204,116 @@ fn train_epoch_learns_and_is_reproducible() {
     assert!(last < first * 0.2, "{first} -> {last}");
     assert_eq!(run().2, p);
 }
+
+/// A parameter's values, wherever they are kept.
+fn values(p: &cilo::nn::Param<f32>) -> Vec<f32> {
+    let mut v = vec![0.0; p.len()];
+    p.read_values(0, &mut v).unwrap();
+    v
+}
+
+#[test]
+fn a_first_layer_kept_in_a_file_updates_saves_and_loads_exactly() {
+    // 40 rows of 9000 inputs: the blocked forward pass reads blocks of 16, 16 and 8 rows.
+    let cfg = NetConfig::discriminator(9000).with_hidden(40).with_seed(7);
+    let dir = tmpdir("weight-file");
+    let file_state = || StateStorage::File {
+        dir: dir.clone(),
+        min_len: 1000,
+    };
+    let mut a: Network<f32> = Network::new(cfg.clone()).unwrap();
+    let mut b: Network<f32> = Network::new(cfg.clone()).unwrap();
+    assert!(
+        !b.move_input_weight_to_file(&dir, 1_000_000).unwrap(),
+        "under the threshold"
+    );
+    assert!(b.move_input_weight_to_file(&dir, 1000).unwrap());
+    let w = &b.params()[0];
+    assert!(w.is_in_file() && w.value.is_empty() && w.len() == 40 * 9000);
+    assert!(
+        !b.params()[1].is_in_file(),
+        "only the first layer's weight moves"
+    );
+    assert!(values(&a.params()[0]) == values(&b.params()[0]));
+    // Drawn straight into the file: the same values, never whole in memory.
+    let f: Network<f32> = Network::with_input_weight_in_file(cfg.clone(), &dir, 1000).unwrap();
+    assert!(f.params()[0].is_in_file() && !f.params()[1].is_in_file());
+    for (p, q) in a.params().iter().zip(f.params()) {
+        assert!(values(p) == values(q), "{} drawn differently", p.name);
+    }
+    let g: Network<f32> = Network::with_input_weight_in_file(cfg.clone(), &dir, 1 << 20).unwrap();
+    assert!(!g.params()[0].is_in_file(), "under the threshold");
+
+    // Adam on the same gradients: bit for bit, factored (batch 3) and dense (batch 8).
+    let mut oa =
+        cilo::nn::Adam::<f32>::new(AdamConfig::new(1e-3).with_state(file_state())).unwrap();
+    let mut ob =
+        cilo::nn::Adam::<f32>::new(AdamConfig::new(1e-3).with_state(file_state())).unwrap();
+    for (step, batch) in [3usize, 3, 8, 3].into_iter().enumerate() {
+        let x: Vec<f32> = (0..batch * 9000)
+            .map(|i| (((i + step * 11) * 37 % 101) as f32 - 50.0) / 50.0)
+            .collect();
+        let out = a.forward(&x, false).unwrap().to_vec();
+        a.backward(&out).unwrap();
+        for (p, q) in a.params().iter().zip(b.params_mut()) {
+            q.grad = p.grad.clone();
+        }
+        assert_eq!(
+            matches!(a.params()[0].grad, cilo::nn::Grad::Factored { .. }),
+            batch == 3
+        );
+        oa.step(a.params_mut()).unwrap();
+        ob.step(b.params_mut()).unwrap();
+        for (p, q) in a.params().iter().zip(b.params()) {
+            assert!(
+                values(p) == values(q),
+                "{} differs after step {step}",
+                p.name
+            );
+        }
+    }
+    // The file's weight needs the file's moments.
+    let mut om = cilo::nn::Adam::<f32>::new(AdamConfig::new(1e-3)).unwrap();
+    let err = om.step(b.params_mut()).unwrap_err().to_string();
+    assert!(
+        err.contains("input.weight") && err.contains("StateStorage::File"),
+        "{err}"
+    );
+
+    // Forward passes (training and inference, 3 and 20 rows) equal up to f32 rounding.
+    for rows in [3usize, 20] {
+        let x: Vec<f32> = (0..rows * 9000)
+            .map(|i| ((i * 29 % 89) as f32 - 44.0) / 44.0)
+            .collect();
+        let pa = a.predict(&x).unwrap().to_vec();
+        let pb = b.predict(&x).unwrap().to_vec();
+        for (u, v) in pa.iter().zip(&pb) {
+            assert!((u - v).abs() <= 1e-5 * (1.0 + u.abs()), "{u} against {v}");
+        }
+    }
+
+    // Checkpoints stream the file: saved, loaded into memory and into another file, the same.
+    let path = dir.join("wf.safetensors");
+    checkpoint::save(&b, &path).unwrap();
+    let back: Network<f32> = checkpoint::load(&path).unwrap();
+    let mut c: Network<f32> = Network::new(cfg.clone().with_seed(8)).unwrap();
+    c.move_input_weight_to_file(&dir, 1000).unwrap();
+    checkpoint::load_into(&mut c, &path).unwrap();
+    assert!(c.params()[0].is_in_file());
+    for ((p, q), r) in b.params().iter().zip(back.params()).zip(c.params()) {
+        assert!(
+            values(p) == values(q) && values(p) == values(r),
+            "{}",
+            p.name
+        );
+    }
+
+    // A copy holds the weight in memory; averaging refuses values it cannot reach.
+    let copy = b.clone();
+    assert!(!copy.params()[0].is_in_file());
+    assert!(copy.params()[0].value == values(&b.params()[0]));
+    let mut other = copy.clone();
+    let err = other.blend_towards(&b, 0.5).unwrap_err().to_string();
+    assert!(err.contains("kept in a file"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -13,7 +13,7 @@ use super::transitions::{Normaliser, Transitions};
 use super::TrainError;
 use crate::config::{Config, DiscriminatorArch, Loss as CfgLoss, Method};
 use crate::data::{Dataset, Layout};
-use crate::nn::{AdamConfig, Loss, Model, NetConfig, StateStorage, TrainConfig};
+use crate::nn::{AdamConfig, Loss, Model, NetConfig, Network, StateStorage, TrainConfig};
 use crate::run::lock::RunLock;
 use crate::run::machine::Machine;
 use crate::run::memory::{self, InProcess};
@@ -524,7 +524,8 @@ fn loss_of(l: CfgLoss) -> Loss {
     }
 }
 
-/// Parameters at least this large keep D's Adam moments in a file (16M elements = 64 MB each).
+/// Parameters at least this large keep D's Adam moments in a file (16M elements = 64 MB each);
+/// a first-layer weight this large is kept in a file too.
 const D_FILE_STATE_MIN: usize = 1 << 24;
 
 /// The policy networks of a run's configuration (one, or `pi.members`), freshly initialised:
@@ -586,12 +587,16 @@ pub fn build_nets(cfg: &Config, d: usize, a: usize, sig_len: usize) -> Result<Ne
         net.dropout = cfg.d.dropout;
         let mut train = TrainConfig::new(Loss::CrossEntropy, cfg.d.lr);
         // Adam's moments of a large first layer (HalfCheetah at depth 4: 88,740 x 512) live in an
-        // unlinked temporary file rather than in the process (same values, bit for bit).
+        // unlinked temporary file rather than in the process (same values, bit for bit), and
+        // so does the layer's weight (drawn into the file; its forward pass then runs in blocks
+        // of 16 rows: the same up to f32 rounding).
+        let dir = std::env::temp_dir();
         train.adam = AdamConfig::new(cfg.d.lr).with_state(StateStorage::File {
-            dir: std::env::temp_dir(),
+            dir: dir.clone(),
             min_len: D_FILE_STATE_MIN,
         });
-        Some(Model::new(net, train)?)
+        let net = Network::with_input_weight_in_file(net, &dir, D_FILE_STATE_MIN)?;
+        Some(Model::from_network(net, train)?)
     } else {
         None
     };

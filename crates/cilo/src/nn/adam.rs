@@ -13,7 +13,7 @@
 
 use super::error::{io_err, NnError, Result};
 use super::float::{simd, Float};
-use super::layers::{Grad, Param};
+use super::layers::{as_bytes, as_bytes_mut, unlinked_temp_file, Grad, Param};
 use rayon::prelude::*;
 use std::any::TypeId;
 use std::fs::File;
@@ -286,6 +286,13 @@ impl<T: Float> Adam<T> {
             let rows = p.shape.first().copied().unwrap_or(1).max(1);
             let cols = n / rows;
             match state {
+                State::Memory { .. } if p.is_in_file() => {
+                    return Err(NnError::Config(format!(
+                        "{} keeps its values in a file, so its Adam moments must be in one too \
+                         (StateStorage::File)",
+                        p.name
+                    )));
+                }
                 State::Memory { m, v } => match &p.grad {
                     Grad::Dense(g) => {
                         if g.len() != n {
@@ -322,31 +329,54 @@ impl<T: Float> Adam<T> {
                     let sz = std::mem::size_of::<T>();
                     let bl = FILE_BLOCK_ROWS * cols;
                     let grad = &p.grad;
-                    // Blocks in parallel, each worker with its own three buffers.
-                    p.value
-                        .par_chunks_mut(bl)
-                        .enumerate()
-                        .try_for_each_init(
-                            || (vec![T::ZERO; bl], vec![T::ZERO; bl], vec![T::ZERO; bl]),
-                            |(mbuf, vbuf, gbuf), (bi, pw)| -> std::io::Result<()> {
-                                let r0 = bi * FILE_BLOCK_ROWS;
-                                let ne = pw.len();
-                                let nr = ne / cols;
-                                let e0 = r0 * cols;
-                                let (mb, vb, gb) =
-                                    (&mut mbuf[..ne], &mut vbuf[..ne], &mut gbuf[..ne]);
-                                file.read_exact_at(as_bytes_mut(mb), (e0 * sz) as u64)?;
-                                file.read_exact_at(as_bytes_mut(vb), ((len + e0) * sz) as u64)?;
-                                grad_rows(grad, rows, cols, r0, nr, gb);
-                                update(pw, gb, mb, vb, k);
-                                file.write_all_at(as_bytes(mb), (e0 * sz) as u64)?;
-                                file.write_all_at(as_bytes(vb), ((len + e0) * sz) as u64)
-                            },
-                        )
-                        .map_err(|e| NnError::Io {
-                            path: "<adam state file>".into(),
-                            source: e,
-                        })?;
+                    // One block of rows: its moments from the file, its gradient rebuilt, the
+                    // update, the moments back. Blocks run in parallel, each worker with its
+                    // own buffers.
+                    let block = |(mbuf, vbuf, gbuf): &mut Buffers<T>,
+                                 bi: usize,
+                                 pw: &mut [T]|
+                     -> std::io::Result<()> {
+                        let r0 = bi * FILE_BLOCK_ROWS;
+                        let ne = pw.len();
+                        let nr = ne / cols;
+                        let e0 = r0 * cols;
+                        let (mb, vb, gb) = (&mut mbuf[..ne], &mut vbuf[..ne], &mut gbuf[..ne]);
+                        file.read_exact_at(as_bytes_mut(mb), (e0 * sz) as u64)?;
+                        file.read_exact_at(as_bytes_mut(vb), ((len + e0) * sz) as u64)?;
+                        grad_rows(grad, rows, cols, r0, nr, gb);
+                        update(pw, gb, mb, vb, k);
+                        file.write_all_at(as_bytes(mb), (e0 * sz) as u64)?;
+                        file.write_all_at(as_bytes(vb), ((len + e0) * sz) as u64)
+                    };
+                    let buffers = || -> Buffers<T> {
+                        (vec![T::ZERO; bl], vec![T::ZERO; bl], vec![T::ZERO; bl])
+                    };
+                    let done = match &p.file {
+                        None => p
+                            .value
+                            .par_chunks_mut(bl)
+                            .enumerate()
+                            .try_for_each_init(buffers, |bufs, (bi, pw)| block(bufs, bi, pw)),
+                        // The values are in their own file too: each block is read, updated
+                        // and written back.
+                        Some(_) => {
+                            let pf = p.value_file().expect("matched above");
+                            (0..n.div_ceil(bl)).into_par_iter().try_for_each_init(
+                                || (buffers(), vec![T::ZERO; bl]),
+                                |(bufs, pbuf), bi| {
+                                    let e0 = bi * bl;
+                                    let pw = &mut pbuf[..bl.min(n - e0)];
+                                    pf.read_exact_at(as_bytes_mut(pw), (e0 * sz) as u64)?;
+                                    block(bufs, bi, pw)?;
+                                    pf.write_all_at(as_bytes(pw), (e0 * sz) as u64)
+                                },
+                            )
+                        }
+                    };
+                    done.map_err(|e| NnError::Io {
+                        path: "<adam state file>".into(),
+                        source: e,
+                    })?;
                 }
                 State::Empty => unreachable!("initialised above"),
             }
@@ -355,20 +385,14 @@ impl<T: Float> Adam<T> {
     }
 }
 
+/// Three blocks of a worker: the two moments and the gradient.
+type Buffers<T> = (Vec<T>, Vec<T>, Vec<T>);
+
 fn new_state_file<T: Float>(dir: &std::path::Path, n: usize) -> Result<State<T>> {
-    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let id = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let path = dir.join(format!(".cilo-adam-{}-{id}.tmp", std::process::id()));
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create_new(true)
-        .open(&path)
-        .map_err(|e| io_err(&path, e))?;
     // Unlinked at once: the space is freed when the optimiser is dropped.
-    std::fs::remove_file(&path).map_err(|e| io_err(&path, e))?;
+    let file = unlinked_temp_file(dir, "adam").map_err(|e| io_err(dir, e))?;
     file.set_len((2 * n * std::mem::size_of::<T>()) as u64)
-        .map_err(|e| io_err(&path, e))?;
+        .map_err(|e| io_err(dir, e))?;
     Ok(State::File { file, len: n })
 }
 
@@ -447,14 +471,4 @@ fn update<T: Float>(p: &mut [T], g: &[T], m: &mut [T], v: &mut [T], k: Scalars<T
         let denom = vi.sqrt() / k.bc2_sqrt + k.eps;
         *p -= k.step_size * (mi / denom);
     }
-}
-
-fn as_bytes<T: Float>(xs: &[T]) -> &[u8] {
-    // SAFETY: T is f32 or f64 (plain old data, no padding).
-    unsafe { std::slice::from_raw_parts(xs.as_ptr() as *const u8, std::mem::size_of_val(xs)) }
-}
-
-fn as_bytes_mut<T: Float>(xs: &mut [T]) -> &mut [u8] {
-    // SAFETY: T is f32 or f64; every bit pattern is a valid value.
-    unsafe { std::slice::from_raw_parts_mut(xs.as_mut_ptr() as *mut u8, std::mem::size_of_val(xs)) }
 }

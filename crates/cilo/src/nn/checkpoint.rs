@@ -186,8 +186,7 @@ pub fn save<T: Float>(net: &Network<T>, path: &Path) -> Result<()> {
         .collect();
     let params = net.params();
     write_tensors::<T>(path, &[(ARCH_KEY, arch)], &tensors, |ti, off, out| {
-        out.copy_from_slice(&params[ti].value[off..off + out.len()]);
-        Ok(())
+        params[ti].read_values(off, out)
     })?;
     let pretty = serde_json::to_string_pretty(net.config())
         .map_err(|e| NnError::Checkpoint(e.to_string()))?;
@@ -357,7 +356,8 @@ pub fn load_into<T: Float>(net: &mut Network<T>, path: &Path) -> Result<()> {
                     .map(T::from_f64)
                     .collect()
             };
-            p.value[done..done + k].copy_from_slice(&vals);
+            p.write_values(done, &vals)
+                .map_err(|err| io_err(path, err))?;
             done += k;
         }
     }

@@ -5,10 +5,13 @@ use super::attention::{attention_backward, attention_forward, AttentionParams};
 use super::config::{Arch, NetConfig};
 use super::error::{NnError, Result};
 use super::float::Float;
-use super::layers::{dropout_forward, linear_backward, linear_forward, Param};
+use super::layers::{
+    dropout_forward, linear_backward, linear_forward, linear_forward_from_file, Param,
+};
 use super::matmul::matmul;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::path::Path;
 
 /// One operation of the stack.
 #[derive(Clone, Copy, Debug)]
@@ -42,7 +45,7 @@ impl Op {
 ///
 /// Buffers for activations and gradients are kept between calls and only grow, so repeated
 /// steps at one batch size allocate nothing.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct Network<T> {
     config: NetConfig,
     params: Vec<Param<T>>,
@@ -59,6 +62,25 @@ pub struct Network<T> {
     /// Eval-mode weights with each attention block folded into the following linear layer;
     /// dropped whenever the parameters may change.
     folded: Option<Folded<T>>,
+}
+
+impl<T: Float> Clone for Network<T> {
+    /// A copy with its own buffers; a weight kept in a file is held in memory by the copy.
+    fn clone(&self) -> Self {
+        Network {
+            config: self.config.clone(),
+            params: self.params.clone(),
+            ops: self.ops.clone(),
+            acts: self.acts.clone(),
+            aux: self.aux.clone(),
+            grad_a: self.grad_a.clone(),
+            grad_b: self.grad_b.clone(),
+            batch: self.batch,
+            trained_forward: self.trained_forward,
+            rng: self.rng.clone(),
+            folded: self.folded.clone(),
+        }
+    }
 }
 
 /// One eval-mode (folded) layer: weight `[out, inp]` row-major, bias, `inp`, `out`, activation.
@@ -82,6 +104,22 @@ struct Folded<T> {
 impl<T: Float> Network<T> {
     /// Builds and initialises a network (PyTorch's default init, seeded by `config.seed`).
     pub fn new(config: NetConfig) -> Result<Self> {
+        Self::build(config, None)
+    }
+
+    /// [`Network::new`] with the first layer's weight drawn straight into an unlinked temporary
+    /// file in `dir` when it has at least `min_len` elements, so that it is never in memory
+    /// whole (see [`Network::move_input_weight_to_file`]). The values are those of
+    /// [`Network::new`], bit for bit.
+    pub fn with_input_weight_in_file(
+        config: NetConfig,
+        dir: &Path,
+        min_len: usize,
+    ) -> Result<Self> {
+        Self::build(config, Some((dir, min_len)))
+    }
+
+    fn build(config: NetConfig, weight_file: Option<(&Path, usize)>) -> Result<Self> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let mut params: Vec<Param<T>> = Vec::new();
@@ -95,12 +133,15 @@ impl<T: Float> Network<T> {
                       out: usize,
                       act: Activation| {
             let bound = 1.0 / (inp as f64).sqrt();
-            params.push(Param::uniform(
-                format!("{name}.weight"),
-                vec![out, inp],
-                bound,
-                rng,
-            ));
+            let name_w = format!("{name}.weight");
+            let shape = vec![out, inp];
+            params.push(match weight_file {
+                Some((dir, min_len)) if params.is_empty() && out * inp >= min_len => {
+                    Param::uniform_in_file(name_w, shape, bound, rng, dir)
+                        .map_err(|e| super::error::io_err(dir, e))?
+                }
+                _ => Param::uniform(name_w, shape, bound, rng),
+            });
             params.push(Param::uniform(
                 format!("{name}.bias"),
                 vec![out],
@@ -108,13 +149,13 @@ impl<T: Float> Network<T> {
                 rng,
             ));
             let n = params.len();
-            Op::Linear {
+            Ok::<_, NnError>(Op::Linear {
                 w: n - 2,
                 b: n - 1,
                 inp,
                 out,
                 act,
-            }
+            })
         };
         match config.arch {
             Arch::AttentionMlp => {
@@ -149,13 +190,20 @@ impl<T: Float> Network<T> {
                         dim: h,
                     }
                 };
-                ops.push(linear(&mut params, &mut rng, "input", config.input, h, act));
-                ops.push(linear(&mut params, &mut rng, "fc", h, h, act));
+                ops.push(linear(
+                    &mut params,
+                    &mut rng,
+                    "input",
+                    config.input,
+                    h,
+                    act,
+                )?);
+                ops.push(linear(&mut params, &mut rng, "fc", h, h, act)?);
                 ops.push(attention(&mut params, &mut rng, "attention"));
-                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act)?);
                 ops.push(attention(&mut params, &mut rng, "attention2"));
-                ops.push(linear(&mut params, &mut rng, "fc3", h, h, act));
-                ops.push(linear(&mut params, &mut rng, "fc4", h, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc3", h, h, act)?);
+                ops.push(linear(&mut params, &mut rng, "fc4", h, h, act)?);
                 ops.push(linear(
                     &mut params,
                     &mut rng,
@@ -163,14 +211,21 @@ impl<T: Float> Network<T> {
                     h,
                     config.output,
                     Activation::Identity,
-                ));
+                )?);
             }
             Arch::Discriminator | Arch::NarrowDiscriminator => {
                 let p = config.dropout;
-                ops.push(linear(&mut params, &mut rng, "input", config.input, h, act));
-                ops.push(linear(&mut params, &mut rng, "fc", h, h, act));
+                ops.push(linear(
+                    &mut params,
+                    &mut rng,
+                    "input",
+                    config.input,
+                    h,
+                    act,
+                )?);
+                ops.push(linear(&mut params, &mut rng, "fc", h, h, act)?);
                 ops.push(Op::Dropout { p });
-                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act));
+                ops.push(linear(&mut params, &mut rng, "fc2", h, h, act)?);
                 ops.push(Op::Dropout { p });
                 ops.push(linear(
                     &mut params,
@@ -179,7 +234,7 @@ impl<T: Float> Network<T> {
                     h,
                     config.output,
                     Activation::Identity,
-                ));
+                )?);
             }
         }
         let n_ops = ops.len();
@@ -243,6 +298,12 @@ impl<T: Float> Network<T> {
             )));
         }
         for (a, b) in self.params.iter().zip(&other.params) {
+            if a.is_in_file() || b.is_in_file() {
+                return Err(NnError::Config(format!(
+                    "cannot average {}: its values are kept in a file",
+                    a.name
+                )));
+            }
             if a.name != b.name || a.shape != b.shape {
                 return Err(NnError::Config(format!(
                     "cannot average parameter {} {:?} with {} {:?}",
@@ -280,6 +341,28 @@ impl<T: Float> Network<T> {
         self.folded = None;
     }
 
+    /// Moves the weight of the first layer into an unlinked temporary file in `dir` when it has
+    /// at least `min_len` elements (D's first layer: 45M weights, 182 MB, on HalfCheetah at
+    /// depth 4). Forward passes then read it in blocks of rows, Adam updates it block by block
+    /// (its moments must be in a file too, [`super::adam::StateStorage::File`]), checkpoints
+    /// stream it. The values, Adam's update and the checkpoints are the same bit for bit; the
+    /// forward pass is equal up to f32 rounding (blocks of 16 rows). Only the first layer:
+    /// no backward pass needs its weight (nothing flows back into the input). Returns whether
+    /// it moved.
+    pub fn move_input_weight_to_file(&mut self, dir: &Path, min_len: usize) -> Result<bool> {
+        let Some(Op::Linear { w, .. }) = self.ops.first().copied() else {
+            return Ok(false);
+        };
+        let p = &mut self.params[w];
+        if p.is_in_file() || p.len() < min_len {
+            return Ok(p.is_in_file());
+        }
+        p.move_to_file(dir)
+            .map_err(|e| super::error::io_err(dir, e))?;
+        self.folded = None;
+        Ok(true)
+    }
+
     /// Reseeds the dropout mask generator.
     pub fn reseed_dropout(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
@@ -298,6 +381,9 @@ impl<T: Float> Network<T> {
     }
 
     fn build_folded(&self) -> Option<Folded<T>> {
+        if self.params.iter().any(Param::is_in_file) {
+            return None;
+        }
         let mut layers = Vec::new();
         let mut pending: Option<AttentionParams> = None;
         for op in &self.ops {
@@ -460,6 +546,26 @@ impl<T: Float> Network<T> {
                 y.resize(batch * out_w, T::ZERO);
             }
             match op {
+                Op::Linear {
+                    w,
+                    b,
+                    inp,
+                    out,
+                    act,
+                } if self.params[w].is_in_file() => linear_forward_from_file(
+                    xin,
+                    &self.params[w],
+                    &self.params[b].value,
+                    y,
+                    batch,
+                    inp,
+                    out,
+                    act,
+                )
+                .map_err(|e| NnError::Io {
+                    path: format!("<temporary file of {}>", self.params[w].name),
+                    source: e,
+                })?,
                 Op::Linear {
                     w,
                     b,

@@ -15,8 +15,10 @@ pub struct Args {
     /// Timed repetitions of each training case (inference repeats 50x more).
     #[arg(long, default_value_t = 15)]
     pub reps: usize,
-    /// Where D's Adam moments live: `memory` (360 MB resident) or `file` (an unlinked temporary
-    /// file in the system temp directory; same arithmetic).
+    /// Where D's Adam moments live: `memory` (360 MB resident), `file` (an unlinked temporary
+    /// file in the system temp directory; same arithmetic) or `weights` (the moments and the
+    /// first layer's weight in files, as training runs keep them; the forward pass equal up to
+    /// rounding).
     #[arg(long, default_value = "file")]
     pub d_state: String,
     /// Skip the D case (its first layer has 45M weights).
@@ -170,11 +172,11 @@ fn bench(args: &Args) -> anyhow::Result<()> {
         let mut adam = cilo::nn::AdamConfig::new(1e-3);
         adam.state = match args.d_state.as_str() {
             "memory" => StateStorage::Memory,
-            "file" => StateStorage::File {
+            "file" | "weights" => StateStorage::File {
                 dir: std::env::temp_dir(),
                 min_len: 1 << 20,
             },
-            other => anyhow::bail!("--d-state must be memory or file, not {other}"),
+            other => anyhow::bail!("--d-state must be memory, file or weights, not {other}"),
         };
         let train = TrainConfig {
             loss: Loss::CrossEntropy,
@@ -182,7 +184,13 @@ fn bench(args: &Args) -> anyhow::Result<()> {
             adam,
             micro_batch: None,
         };
-        let mut d: Model<f32> = Model::new(NetConfig::discriminator(D_INPUT).with_seed(3), train)?;
+        let net = NetConfig::discriminator(D_INPUT).with_seed(3);
+        let net = if args.d_state == "weights" {
+            cilo::nn::Network::with_input_weight_in_file(net, &std::env::temp_dir(), 1 << 20)?
+        } else {
+            cilo::nn::Network::new(net)?
+        };
+        let mut d: Model<f32> = Model::from_network(net, train)?;
         let x = data(4 * D_INPUT, 4);
         let labels = [0usize, 1, 0, 1];
         for _ in 0..2 {
