@@ -849,3 +849,80 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     assert_eq!(std::fs::read_to_string(&log).unwrap(), text);
     assert_eq!(read(), other);
 }
+
+#[test]
+fn an_outside_policy_plays_the_run_s_own_episodes_against_its_references() {
+    use cilo::algo::{evaluate_outside_policy, MAX_OUTSIDE_EPISODES};
+    use cilo::data::{collect, Budget};
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = small_config(1);
+    let (run_seed, env) = (cfg.seed, cfg.env.clone());
+    let (expert, random) = data();
+    let dir = tmp.path().join("run");
+    drop(Trainer::create(cfg, &dir, &expert, &random, 1).unwrap());
+    let refs = cilo::algo::trainer::open_run(&dir).unwrap().3;
+    // What `cilo collect --seed S` gets for the same policy: episode k from seed S + k.
+    let collected = |seed: u64, n: usize| -> Vec<f64> {
+        let e = envs::make(&env).unwrap();
+        let s = e.action_space();
+        let bounds = cilo::policy::BoxBounds {
+            low: s.low.clone(),
+            high: s.high.clone(),
+        };
+        let policy = cilo::policy::load_policy("random", e.obs_dim(), bounds, false).unwrap();
+        let budget = Budget {
+            episodes: Some(n),
+            steps: None,
+        };
+        collect(&env, policy.as_ref(), budget, seed, &|_| {})
+            .unwrap()
+            .returns()
+            .unwrap()
+            .to_vec()
+    };
+    let s = evaluate_outside_policy(&dir, "random", false, Episodes::from(10)).unwrap();
+    assert_eq!(
+        s.first_seed,
+        run_seed + EVAL_SEED_OFFSET,
+        "the run's own episodes"
+    );
+    assert_eq!(s.returns, collected(run_seed + EVAL_SEED_OFFSET, 10));
+    assert_eq!(
+        (s.episodes, s.spread.episodes, s.references),
+        (10, 10, refs)
+    );
+    let p: Vec<f64> = s
+        .returns
+        .iter()
+        .map(|r| (r - refs.random) / (refs.expert - refs.random))
+        .collect();
+    assert!((s.p_mean - p.iter().sum::<f64>() / 10.0).abs() < 1e-12);
+    assert!(
+        s.p_mean < 0.2,
+        "the random policy is far from the expert: {}",
+        s.p_mean
+    );
+    assert!(s.terminated > 0, "random actions topple the pendulum");
+    // Another first seed, as `--episode-seed` gives it.
+    let other = Episodes {
+        count: 4,
+        first_seed: Some(77),
+    };
+    let s = evaluate_outside_policy(&dir, "random", false, other).unwrap();
+    assert_eq!((s.first_seed, s.returns.clone()), (77, collected(77, 4)));
+    // Clear errors: too many episodes to replay, a policy file that is not there.
+    let e = evaluate_outside_policy(
+        &dir,
+        "random",
+        false,
+        Episodes::from(MAX_OUTSIDE_EPISODES + 1),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("1 to 50") && e.contains("51"), "{e}");
+    let missing = tmp.path().join("missing.npy");
+    let e = evaluate_outside_policy(&dir, missing.to_str().unwrap(), false, Episodes::from(5))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.npy"), "{e}");
+}

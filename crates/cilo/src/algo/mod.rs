@@ -7,6 +7,7 @@ pub mod episode_parts;
 pub mod eval;
 pub mod expert_starts;
 pub mod labels;
+pub mod outside_policy;
 pub mod rollout;
 pub mod snapshots;
 pub mod state;
@@ -21,6 +22,7 @@ pub use eval::{
     EVAL_SEED_OFFSET,
 };
 pub use labels::{label_report, LabelReport};
+pub use outside_policy::{evaluate_outside_policy, OutsideScore, MAX_OUTSIDE_EPISODES};
 pub use trainer::{rng_for, References, Trainer};
 
 use std::path::Path;

@@ -50,6 +50,17 @@ pub struct Args {
     /// `--checkpoint`, `--ensemble` or `--labels`.
     #[arg(long, value_name = "K", conflicts_with_all = ["checkpoint", "ensemble", "labels"])]
     snapshots: Option<usize>,
+    /// Instead of the run's pi: another policy, played on the run's own evaluation episodes (the
+    /// first 50 at most) in the run's environment and scored with the run's references.
+    /// `random`, an SB3 RL-Zoo agent `.zip`, or a linear controller `W.npy`, as `cilo collect
+    /// --policy` takes them; for example the zoo agent that recorded the run's expert data.
+    #[arg(long, value_name = "POLICY",
+          conflicts_with_all = ["checkpoint", "labels", "ensemble", "snapshots", "precision"])]
+    policy: Option<String>,
+    /// With `--policy`: feed a zoo agent that expects longer observations the environment's
+    /// observation zero-padded (the zoo's Ant agents: 27 -> 111).
+    #[arg(long, requires = "policy")]
+    zero_pad: bool,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -69,6 +80,40 @@ fn checkpoint_name(s: &str) -> Result<String, String> {
              checkpoints/top/), got `{s}`"
         ))
     }
+}
+
+/// `cilo eval DIR --policy SPEC`: another policy on the run's episodes.
+fn outside(args: &Args, spec: &str, episodes: cilo::algo::Episodes) -> anyhow::Result<()> {
+    let s = cilo::algo::evaluate_outside_policy(&args.dir, spec, args.zero_pad, episodes)?;
+    if args.json {
+        println!("{}", json!(s));
+        return Ok(());
+    }
+    println!(
+        "{} in {}, on {}'s {} episodes from environment seed {}:",
+        s.policy,
+        s.env,
+        args.dir.display(),
+        s.episodes,
+        s.first_seed
+    );
+    println!(
+        "  P {:.3} +- {:.3}   AER {:.1} +- {:.1}",
+        s.p_mean, s.p_std, s.aer_mean, s.aer_std
+    );
+    println!(
+        "  median episode P {:.3}; {} of {} episodes under P {}; {} ended by a fall",
+        s.spread.p_median,
+        s.spread.failed,
+        s.spread.episodes,
+        cilo::algo::eval::FAILED_BELOW,
+        s.terminated
+    );
+    println!(
+        "  references: expert {:.1}, random {:.1} (the run's)",
+        s.references.expert, s.references.random
+    );
+    Ok(())
 }
 
 /// Runs `cilo eval`.
@@ -100,6 +145,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         count: args.episodes,
         first_seed: args.episode_seed,
     };
+    if let Some(spec) = &args.policy {
+        return outside(&args, spec, episodes);
+    }
     let e = if let Some(k) = args.snapshots {
         cilo::algo::evaluate_snapshots(&args.dir, k, episodes, threads)?
     } else if args.ensemble.is_empty() {
