@@ -124,7 +124,7 @@ impl<T: Float> Network<T> {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let mut params: Vec<Param<T>> = Vec::new();
         let mut ops = Vec::new();
-        let h = config.hidden;
+        let (inp, h) = (config.input, config.hidden);
         let act = config.hidden_activation();
         let linear = |params: &mut Vec<Param<T>>,
                       rng: &mut ChaCha8Rng,
@@ -190,14 +190,7 @@ impl<T: Float> Network<T> {
                         dim: h,
                     }
                 };
-                ops.push(linear(
-                    &mut params,
-                    &mut rng,
-                    "input",
-                    config.input,
-                    h,
-                    act,
-                )?);
+                ops.push(linear(&mut params, &mut rng, "input", inp, h, act)?);
                 ops.push(linear(&mut params, &mut rng, "fc", h, h, act)?);
                 ops.push(attention(&mut params, &mut rng, "attention"));
                 ops.push(linear(&mut params, &mut rng, "fc2", h, h, act)?);
@@ -215,14 +208,7 @@ impl<T: Float> Network<T> {
             }
             Arch::Discriminator | Arch::NarrowDiscriminator => {
                 let p = config.dropout;
-                ops.push(linear(
-                    &mut params,
-                    &mut rng,
-                    "input",
-                    config.input,
-                    h,
-                    act,
-                )?);
+                ops.push(linear(&mut params, &mut rng, "input", inp, h, act)?);
                 ops.push(linear(&mut params, &mut rng, "fc", h, h, act)?);
                 ops.push(Op::Dropout { p });
                 ops.push(linear(&mut params, &mut rng, "fc2", h, h, act)?);
