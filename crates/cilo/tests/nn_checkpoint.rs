@@ -315,5 +315,17 @@ fn a_first_layer_kept_in_a_file_updates_saves_and_loads_exactly() {
     let mut other = copy.clone();
     let err = other.blend_towards(&b, 0.5).unwrap_err().to_string();
     assert!(err.contains("kept in a file"), "{err}");
+    // The file's weight gets its moments in a file even under a larger size threshold.
+    let mut late =
+        cilo::nn::Adam::<f32>::new(AdamConfig::new(1e-3).with_state(StateStorage::File {
+            dir: dir.clone(),
+            min_len: usize::MAX,
+        }))
+        .unwrap();
+    late.step(b.params_mut()).unwrap();
+    assert!(
+        late.resident_state_bytes() < 40 * 9000 * 4,
+        "the weight's moments in memory"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -274,9 +274,11 @@ impl<T: Float> Adam<T> {
             let n = p.len();
             if let State::Empty = state {
                 *state = match &self.config.state {
-                    StateStorage::File { dir, min_len } if n >= *min_len => {
+                    // A weight kept in a file gets its moments in one too, whatever its size.
+                    StateStorage::File { dir, min_len } if n >= *min_len || p.is_in_file() => {
                         new_state_file::<T>(dir, n)?
                     }
+                    StateStorage::Memory if p.is_in_file() => return Err(in_memory_moments(p)),
                     _ => State::Memory {
                         m: vec![T::ZERO; n],
                         v: vec![T::ZERO; n],
@@ -286,13 +288,7 @@ impl<T: Float> Adam<T> {
             let rows = p.shape.first().copied().unwrap_or(1).max(1);
             let cols = n / rows;
             match state {
-                State::Memory { .. } if p.is_in_file() => {
-                    return Err(NnError::Config(format!(
-                        "{} keeps its values in a file, so its Adam moments must be in one too \
-                         (StateStorage::File)",
-                        p.name
-                    )));
-                }
+                State::Memory { .. } if p.is_in_file() => return Err(in_memory_moments(p)),
                 State::Memory { m, v } => match &p.grad {
                     Grad::Dense(g) => {
                         if g.len() != n {
@@ -383,6 +379,15 @@ impl<T: Float> Adam<T> {
         }
         Ok(())
     }
+}
+
+/// The error for a parameter kept in a file whose moments would be in memory.
+fn in_memory_moments<T>(p: &Param<T>) -> NnError {
+    NnError::Config(format!(
+        "{} keeps its values in a file, so its Adam moments must be in one too \
+         (StateStorage::File)",
+        p.name
+    ))
 }
 
 /// Three blocks of a worker: the two moments and the gradient.
