@@ -23,8 +23,10 @@ use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
+pub mod expert_agents;
 pub mod intervals;
 pub mod snapshot_rows;
+use expert_agents::{AgentRow, ExpertAgent};
 use intervals::{difference_interval, Interval, Verdict};
 use snapshot_rows::SnapshotFigures;
 
@@ -65,6 +67,11 @@ pub struct Plan {
     /// instead of refused. Such a run is not the run a fresh directory would give (the greedy
     /// tail and a falling learning rate follow the iteration count), so `results.md` names it.
     pub extend: bool,
+    /// A directory holding the agents that recorded the expert sets (`../shared/experts`): each
+    /// task's agent ([`expert_agents::agent_for`], found by the expert file's name) is played on
+    /// every seed's evaluation episodes, and `results.md` shows what it scores there. `None`:
+    /// no such part.
+    pub expert_agents: Option<PathBuf>,
 }
 
 /// With [`Plan::disjoint_episodes`], how far apart the first environment seeds of two
@@ -221,6 +228,16 @@ pub fn reproduce(
     for task in &plan.tasks {
         task_overrides(plan, task)?;
     }
+    // The agents are checked before any pool is collected or run trained.
+    let mut agents: Vec<(&str, ExpertAgent)> = Vec::new();
+    if let Some(root) = &plan.expert_agents {
+        for (task, expert) in plan.tasks.iter().zip(&plan.experts) {
+            let env = Config::resolve(&plan.preset, task, None, &task_overrides(plan, task)?)?.env;
+            let agent = expert_agents::agent_for(root, expert)?;
+            expert_agents::check(&agent, &env, plan.eval_episodes)?;
+            agents.push((task, agent));
+        }
+    }
     std::fs::create_dir_all(out.join("pools")).map_err(|e| TrainError::file(out, e))?;
     let progress = Mutex::new(progress);
     let say = |line: &str| (progress.lock().unwrap_or_else(|e| e.into_inner()))(line);
@@ -305,10 +322,50 @@ pub fn reproduce(
             rows.push(row);
             curves.push(curve);
             tabled.extend(&group.runs);
-            write_results(out, plan, &rows, &curves, &tabled, &unfinished)?;
+            write_results(out, plan, &rows, &curves, &tabled, &unfinished, &[])?;
         }
     }
+    if !agents.is_empty() {
+        let agent_rows = agent_rows(plan, &groups, &agents, &say)?;
+        write_results(out, plan, &rows, &curves, &tabled, &unfinished, &agent_rows)?;
+    }
     Ok(rows)
+}
+
+/// Each task's expert agent on the evaluation episodes of every seed its tabled rows hold
+/// (each seed's episodes played in the first run of that seed; every method of a seed plays
+/// the same ones).
+fn agent_rows(
+    plan: &Plan,
+    groups: &[Group],
+    agents: &[(&str, ExpertAgent)],
+    say: &impl Fn(&str),
+) -> Result<Vec<AgentRow>, TrainError> {
+    let mut out = Vec::new();
+    for (task, agent) in agents {
+        let mut by_seed: std::collections::BTreeMap<u64, &Path> = Default::default();
+        for run in groups
+            .iter()
+            .filter(|g| g.task == *task)
+            .flat_map(|g| &g.runs)
+        {
+            by_seed.entry(run.cfg.seed).or_insert(run.dir.as_path());
+        }
+        if by_seed.is_empty() {
+            continue;
+        }
+        let runs: Vec<(u64, &Path, Episodes)> = by_seed
+            .into_iter()
+            .map(|(seed, dir)| (seed, dir, plan.episodes_for(seed)))
+            .collect();
+        let row = expert_agents::evaluate_row(task, agent, &runs)?;
+        say(&format!(
+            "{task}: the expert agent {} on the seeds' episodes, P {:.3} ({} of {} episodes under P {FAILED_BELOW})",
+            row.agent, row.p_mean, row.spread.failed, row.spread.episodes
+        ));
+        out.push(row);
+    }
+    Ok(out)
 }
 
 /// The task a `TASK:key=value` override is scoped to, and the override itself; `None` for an
@@ -550,13 +607,7 @@ fn table_group(
     let ps: Vec<f64> = evals.iter().map(|e| e.p_mean).collect();
     let episode_p: Vec<Vec<f64>> = evals
         .iter()
-        .map(|e| {
-            let refs = e.references;
-            e.returns
-                .iter()
-                .map(|&r| crate::algo::steps::performance(r, refs.expert, refs.random))
-                .collect()
-        })
+        .map(|e| e.references.p_of(&e.returns))
         .collect();
     let ci = intervals::interval(&episode_p).unwrap_or(Interval {
         lo: f64::NAN,
@@ -759,6 +810,7 @@ fn write_results(
     curves: &Curves,
     tabled: &[&RunPlan],
     unfinished: &[String],
+    agents: &[AgentRow],
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
@@ -896,11 +948,21 @@ fn write_results(
     md.push_str(&uncertainty_section(rows, &against));
     md.push_str(&ensemble_section(rows));
     md.push_str(&snapshot_rows::section(rows));
+    md.push_str(&expert_agents::section(agents, rows));
     let w = |name: &str, text: &str| {
         crate::run::atomic::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| TrainError::file(out, e))
     };
     w("results.csv", &csv)?;
+    let agents_csv = out.join(expert_agents::CSV_FILE);
+    if agents.is_empty() {
+        // A table of agents from an earlier invocation would not match this one's results.
+        if agents_csv.exists() && plan.expert_agents.is_none() {
+            std::fs::remove_file(&agents_csv).map_err(|e| TrainError::file(&agents_csv, e))?;
+        }
+    } else {
+        w(expert_agents::CSV_FILE, &expert_agents::csv(agents, rows))?;
+    }
     w("results.md", &md)?;
     let mut tasks: Vec<&str> = curves.iter().map(|c| c.0.as_str()).collect();
     tasks.dedup();

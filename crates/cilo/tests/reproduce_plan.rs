@@ -30,6 +30,7 @@ fn plan(expert: std::path::PathBuf, iterations: usize) -> Plan {
         .to_vec(),
         table_only: false,
         extend: false,
+        expert_agents: None,
     }
 }
 
@@ -629,4 +630,115 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     let files = checkpoints(&together);
     assert!(files.len() >= 4, "{} checkpoint files", files.len());
     assert_eq!(checkpoints(&parts), files);
+}
+
+#[test]
+fn the_expert_agent_plays_every_seed_s_episodes_and_a_plan_it_cannot_serve_is_refused_first() {
+    use cilo::data::{collect, Budget};
+    use cilo::io::{write_npy, NpyArray};
+    let tmp = tempfile::tempdir().unwrap();
+    // The demo's expert set, named after its agent, a linear controller ([obs, 1] @ W) kept in
+    // the agents' directory: here a weak one (a tenth of the LQR gain), which lets the pendulum
+    // fall sooner or later by its start state, so that each seed's episodes score their own P.
+    let expert = tmp.path().join(format!("{DEMO_ENV}_linear.npz"));
+    demo_expert(0)
+        .unwrap()
+        .write(&expert, Layout::Experts)
+        .unwrap();
+    let mut env = envs::make(DEMO_ENV).unwrap();
+    let ctrl = cilo::lqr::lqr_controller(env.as_mut(), &[0.0, 0.0], &[1.0, 10.0, 0.1, 0.1], &[0.1])
+        .unwrap();
+    let d = ctrl.x_star.len();
+    let mut w: Vec<f64> = ctrl.gain.iter().map(|k| -0.1 * k).collect();
+    w.push((0..d).map(|j| 0.1 * ctrl.gain[j] * ctrl.x_star[j]).sum());
+    let agents = tmp.path().join("agents");
+    std::fs::create_dir_all(agents.join("linear")).unwrap();
+    let w_file = agents.join(format!("linear/{DEMO_ENV}_W.npy"));
+    write_npy(&w_file, &NpyArray::from_f64(vec![d + 1, 1], w)).unwrap();
+    let mut p = plan(expert.clone(), 1);
+    p.seeds = 0..2;
+    p.expert_agents = Some(agents.clone());
+    let out = tmp.path().join("out");
+
+    // Refused before anything is made: more episodes than replay one by one, and a set no agent
+    // is known for.
+    let mut many = p.clone();
+    many.eval_episodes = 51;
+    let e = reproduce(&many, &out, |_| {}, |_, _| {}).unwrap_err();
+    assert!(
+        e.to_string().contains("at most 50") && e.to_string().contains("51"),
+        "{e}"
+    );
+    let unknown = tmp.path().join(format!("{DEMO_ENV}_mine.npz"));
+    std::fs::copy(&expert, &unknown).unwrap();
+    let mut other = p.clone();
+    other.experts = vec![unknown];
+    let e = reproduce(&other, &out, |_| {}, |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains(&format!("`{DEMO_ENV}_mine`")), "{e}");
+    assert!(!out.exists(), "a refused plan makes no directory");
+
+    reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("The expert agents on the same episodes")
+            && md.contains(&format!("`linear/{DEMO_ENV}_W.npy` ({DEMO_ENV}_linear)")),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("expert-agents.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 2, "{csv}");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let cells: Vec<&str> = lines[1].split(',').collect();
+    assert_eq!(header.len(), cells.len(), "{csv}");
+    let cell = |name: &str| cells[header.iter().position(|h| *h == name).unwrap()];
+    assert_eq!((cell("seeds"), cell("episodes")), ("2", "4"));
+    // Each seed's P is the agent's return on that seed's own episodes (what `cilo collect`
+    // records from environment seed 2^40 + s on), against the runs' references.
+    let e = envs::make(DEMO_ENV).unwrap();
+    let space = e.action_space();
+    let bounds = cilo::policy::BoxBounds {
+        low: space.low.clone(),
+        high: space.high.clone(),
+    };
+    let agent =
+        cilo::policy::load_policy(w_file.to_str().unwrap(), e.obs_dim(), bounds, false).unwrap();
+    let seeds: Vec<f64> = cell("p_seeds")
+        .split(';')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for (s, &p_seed) in seeds.iter().enumerate() {
+        let run = out.join("runs").join(DEMO_ENV).join(format!("bc/seed{s}"));
+        let refs = cilo::algo::trainer::open_run(&run).unwrap().3;
+        let budget = Budget {
+            episodes: Some(2),
+            steps: None,
+        };
+        let data = collect(
+            DEMO_ENV,
+            agent.as_ref(),
+            budget,
+            EVAL_SEED_OFFSET + s as u64,
+            &|_| {},
+        )
+        .unwrap();
+        let returns = data.returns().unwrap();
+        let p = returns
+            .iter()
+            .map(|r| (r - refs.random) / (refs.expert - refs.random))
+            .sum::<f64>()
+            / 2.0;
+        assert!((p - p_seed).abs() < 1e-4, "seed {s}: {p} against {p_seed}");
+    }
+    assert!(
+        (seeds[0] - seeds[1]).abs() > 1e-3,
+        "the seeds' episodes tell apart: {seeds:?}"
+    );
+    // Tabled again without the agents, the directory drops their table.
+    let mut without = p.clone();
+    without.expert_agents = None;
+    without.table_only = true;
+    reproduce(&without, &out, |_| {}, |_, _| {}).unwrap();
+    assert!(!out.join("expert-agents.csv").exists());
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(!md.contains("The expert agents"), "{md}");
 }

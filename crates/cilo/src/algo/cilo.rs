@@ -17,7 +17,7 @@
 use std::time::Instant;
 
 use super::rollout::rollout;
-use super::steps::{self, mean_std, performance};
+use super::steps::{self, mean_std};
 use super::trainer::{rng_for, Trainer};
 use super::TrainError;
 use crate::config::{Method, SigmaSource};
@@ -202,10 +202,7 @@ impl Trainer {
             uses_d.then_some(cfg.d.depth),
         )?;
         let returns: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
-        let ps: Vec<f64> = returns
-            .iter()
-            .map(|&r| performance(r, self.refs.expert, self.refs.random))
-            .collect();
+        let ps = self.refs.p_of(&returns);
         (row.aer_mean, row.aer_std) = mean_std(&returns);
         (row.p_mean, row.p_std) = mean_std(&ps);
         row.env_steps = self.progress.env_steps

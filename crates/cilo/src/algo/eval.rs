@@ -587,11 +587,7 @@ fn evaluate_with(
     let terminated = eps.iter().filter(|e| e.terminated).count();
     let in_order: Vec<f64> = eps.iter().map(|e| e.ret).collect();
     let mut returns = in_order.clone();
-    let p = |r: &[f64]| -> Vec<f64> {
-        r.iter()
-            .map(|&x| performance(x, refs.expert, refs.random))
-            .collect()
-    };
+    let p = |r: &[f64]| refs.p_of(r);
     // Each episode's P, in episode order (as `eps`, which the parts pair it with).
     let episode_p = p(&in_order);
     let (p_mean, p_std) = mean_std(&episode_p);

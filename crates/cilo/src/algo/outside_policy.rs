@@ -7,7 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::eval::{EpisodeSpread, Episodes};
-use super::steps::{mean_std, performance};
+use super::steps::mean_std;
 use super::trainer::{open_run, References};
 use super::TrainError;
 use crate::data::{collect, Budget};
@@ -91,10 +91,7 @@ pub fn evaluate_outside_policy(
             episodes.count
         )));
     }
-    let p: Vec<f64> = returns
-        .iter()
-        .map(|&r| performance(r, references.expert, references.random))
-        .collect();
+    let p = references.p_of(&returns);
     let (p_mean, p_std) = mean_std(&p);
     let (aer_mean, aer_std) = mean_std(&returns);
     // An episode ended by the task's rule has its last transition marked terminal.

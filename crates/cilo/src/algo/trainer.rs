@@ -31,6 +31,16 @@ pub struct References {
     pub random: f64,
 }
 
+impl References {
+    /// The P of each of `returns`, in order.
+    pub fn p_of(&self, returns: &[f64]) -> Vec<f64> {
+        returns
+            .iter()
+            .map(|&r| super::steps::performance(r, self.expert, self.random))
+            .collect()
+    }
+}
+
 /// A run in progress.
 pub struct Trainer {
     /// The resolved configuration.

@@ -61,13 +61,7 @@ pub fn evaluate_row(
     let mut p_seeds = Vec::with_capacity(dirs.len());
     for &(dir, episodes) in dirs {
         let e = evaluate_snapshots(dir, k, episodes, threads)?;
-        let refs = e.references;
-        episode_p.push(
-            e.returns
-                .iter()
-                .map(|&r| crate::algo::steps::performance(r, refs.expert, refs.random))
-                .collect::<Vec<f64>>(),
-        );
+        episode_p.push(e.references.p_of(&e.returns));
         p_seeds.push(e.p_mean);
     }
     let (p_mean, p_std) = crate::algo::steps::mean_std(&p_seeds);

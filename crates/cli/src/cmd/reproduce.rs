@@ -60,6 +60,12 @@ pub struct Args {
     /// length (the greedy tail follows the count), and `results.md` lists it.
     #[arg(long, conflicts_with = "table_only")]
     extend: bool,
+    /// Directory with the agents that recorded the expert sets (`../shared/experts`): each
+    /// task's agent, found by the expert file's name (`presets/expert-agents.toml`), plays every
+    /// seed's evaluation episodes, and `results.md` and `expert-agents.csv` show what it scores
+    /// on the start states the methods were scored on. At most 50 `--episodes`.
+    #[arg(long, value_name = "DIR")]
+    expert_agents: Option<PathBuf>,
     /// Output directory (re-running skips finished runs and resumes interrupted ones).
     #[arg(long)]
     out: PathBuf,
@@ -101,6 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         overrides: args.set,
         table_only: args.table_only,
         extend: args.extend,
+        expert_agents: args.expert_agents,
     };
     let rows = reproduce(
         &plan,
