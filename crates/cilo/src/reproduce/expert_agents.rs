@@ -61,9 +61,9 @@ impl ExpertAgent {
     }
 }
 
-/// The expert sets that `presets/expert-agents.toml` names an agent for.
-pub fn known_sets() -> Vec<String> {
-    parse().map_or_else(|_| Vec::new(), |f| f.agents.into_keys().collect())
+/// The expert sets that `presets/expert-agents.toml` names an agent for, in order.
+pub fn known_sets() -> Result<Vec<String>, TrainError> {
+    Ok(parse()?.agents.into_keys().collect())
 }
 
 fn parse() -> Result<AgentsFile, TrainError> {
@@ -275,7 +275,7 @@ mod tests {
 
     #[test]
     fn the_built_in_agents_parse_and_name_the_shared_sets() {
-        let sets = known_sets();
+        let sets = known_sets().unwrap();
         for set in [
             "Hopper-v5_trpo",
             "HalfCheetah-v5_sac",
