@@ -23,9 +23,11 @@ use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
+pub mod episodes_file;
 pub mod expert_agents;
 pub mod intervals;
 pub mod snapshot_rows;
+use episodes_file::SeedEpisodes;
 use expert_agents::{AgentRow, ExpertAgent};
 use intervals::{difference_interval, Interval, Verdict};
 use snapshot_rows::SnapshotFigures;
@@ -126,6 +128,10 @@ pub struct ResultRow {
     /// Every seed's P per evaluation episode, in seed order (what the intervals resample).
     #[serde(skip)]
     pub episode_p: Vec<Vec<f64>>,
+    /// Every seed's evaluation episodes, in seed order: its seed, its episodes' first
+    /// environment seed, returns and P (`episodes.csv`).
+    #[serde(skip)]
+    pub seed_episodes: Vec<SeedEpisodes>,
     /// Mean over seeds of P in the last iteration's rollouts (the trend, not the best).
     pub p_last: f64,
     /// Mean AER over seeds.
@@ -609,6 +615,18 @@ fn table_group(
         .iter()
         .map(|e| e.references.p_of(&e.returns))
         .collect();
+    let seed_episodes = group
+        .runs
+        .iter()
+        .zip(&evals)
+        .zip(&episode_p)
+        .map(|((run, e), p)| SeedEpisodes {
+            seed: run.cfg.seed,
+            first_env_seed: e.first_seed,
+            returns: e.returns.clone(),
+            p: p.clone(),
+        })
+        .collect();
     let ci = intervals::interval(&episode_p).unwrap_or(Interval {
         lo: f64::NAN,
         hi: f64::NAN,
@@ -629,6 +647,7 @@ fn table_group(
         p_lo95: ci.lo,
         p_hi95: ci.hi,
         episode_p,
+        seed_episodes,
         p_last: per_seed_curves.iter().filter_map(|c| c.last()).sum::<f64>()
             / per_seed_curves.len().max(1) as f64,
         aer_mean,
@@ -954,6 +973,7 @@ fn write_results(
             .map_err(|e| TrainError::file(out, e))
     };
     w("results.csv", &csv)?;
+    w(episodes_file::FILE, &episodes_file::csv(rows, agents))?;
     let agents_csv = out.join(expert_agents::CSV_FILE);
     if agents.is_empty() {
         // A table of agents from an earlier invocation would not match this one's results.
@@ -1189,6 +1209,7 @@ mod tests {
             p_lo95: 1.0,
             p_hi95: 1.0,
             episode_p: vec![vec![1.0; 4]; 3],
+            seed_episodes: Vec::new(),
             p_last: 1.0,
             aer_mean: 1.0,
             aer_std: 0.0,

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::episodes_file::SeedEpisodes;
 use super::intervals::{difference_interval, Verdict};
 use super::ResultRow;
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
@@ -153,6 +154,9 @@ pub struct AgentRow {
     /// Each seed's episode scores, in order.
     #[serde(skip)]
     pub episode_p: Vec<Vec<f64>>,
+    /// Each seed's episodes, in order (`episodes.csv`).
+    #[serde(skip)]
+    pub seed_episodes: Vec<SeedEpisodes>,
 }
 
 /// Plays `agent` on the evaluation episodes of each `(seed, run directory, episodes)`, in the
@@ -165,10 +169,18 @@ pub fn evaluate_row(
     let mut seeds = Vec::with_capacity(runs.len());
     let mut p_seeds = Vec::with_capacity(runs.len());
     let mut episode_p = Vec::with_capacity(runs.len());
+    let mut seed_episodes = Vec::with_capacity(runs.len());
     let mut terminated = 0;
     for &(seed, dir, episodes) in runs {
         let s = evaluate_outside_policy(dir, &agent.spec(), agent.zero_pad, episodes)?;
-        episode_p.push(s.references.p_of(&s.returns));
+        let p = s.references.p_of(&s.returns);
+        seed_episodes.push(SeedEpisodes {
+            seed,
+            first_env_seed: s.first_seed,
+            returns: s.returns.clone(),
+            p: p.clone(),
+        });
+        episode_p.push(p);
         seeds.push(seed);
         p_seeds.push(s.p_mean);
         terminated += s.terminated;
@@ -185,6 +197,7 @@ pub fn evaluate_row(
         spread: EpisodeSpread::of(&episode_p.concat()),
         terminated,
         episode_p,
+        seed_episodes,
     })
 }
 
