@@ -129,7 +129,7 @@ pub struct ResultRow {
     #[serde(skip)]
     pub episode_p: Vec<Vec<f64>>,
     /// Every seed's evaluation episodes, in seed order: its seed, its episodes' first
-    /// environment seed, returns and P (`episodes.csv`).
+    /// environment seed and returns (`episodes.csv`, with `episode_p`).
     #[serde(skip)]
     pub seed_episodes: Vec<SeedEpisodes>,
     /// Mean over seeds of P in the last iteration's rollouts (the trend, not the best).
@@ -619,12 +619,10 @@ fn table_group(
         .runs
         .iter()
         .zip(&evals)
-        .zip(&episode_p)
-        .map(|((run, e), p)| SeedEpisodes {
+        .map(|(run, e)| SeedEpisodes {
             seed: run.cfg.seed,
             first_env_seed: e.first_seed,
             returns: e.returns.clone(),
-            p: p.clone(),
         })
         .collect();
     let ci = intervals::interval(&episode_p).unwrap_or(Interval {

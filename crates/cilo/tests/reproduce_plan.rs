@@ -632,25 +632,27 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     assert_eq!(checkpoints(&parts), files);
 }
 
-/// The returns and environment seeds that `out/episodes.csv` gives `method`'s seed `seed`, in
-/// episode order.
-fn episode_lines(out: &std::path::Path, method: &str, seed: u64) -> (Vec<f64>, Vec<u64>) {
+/// The returns, environment seeds and P that `out/episodes.csv` gives `method`'s seed `seed`,
+/// in episode order.
+fn episode_lines(out: &std::path::Path, method: &str, seed: u64) -> (Vec<f64>, Vec<u64>, Vec<f64>) {
     let csv = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
         Some("task,method,seed,episode,env_seed,return,p")
     );
-    let mut found: Vec<(f64, u64)> = Vec::new();
+    let (mut returns, mut env_seeds, mut ps) = (Vec::new(), Vec::new(), Vec::new());
     for line in lines {
         let c: Vec<&str> = line.split(',').collect();
         assert_eq!(c.len(), 7, "{line}");
         if c[1] == method && c[2] == seed.to_string() {
-            assert_eq!(c[3], found.len().to_string(), "in episode order: {line}");
-            found.push((c[5].parse().unwrap(), c[4].parse().unwrap()));
+            assert_eq!(c[3], returns.len().to_string(), "in episode order: {line}");
+            env_seeds.push(c[4].parse().unwrap());
+            returns.push(c[5].parse().unwrap());
+            ps.push(c[6].parse().unwrap());
         }
     }
-    found.into_iter().unzip()
+    (returns, env_seeds, ps)
 }
 
 #[test]
@@ -754,8 +756,15 @@ fn the_expert_agent_plays_every_seed_s_episodes_and_a_plan_it_cannot_serve_is_re
         // best checkpoint scores on the seed's episodes.
         let best = evaluate(&run, "best", Episodes::from(2), 1).unwrap();
         for (method, expected) in [("expert-agent", returns), ("bc", &best.returns[..])] {
-            let (got, env_seeds) = episode_lines(&out, method, s as u64);
+            let (got, env_seeds, ps) = episode_lines(&out, method, s as u64);
             assert_eq!(got, expected, "{method} seed {s}");
+            for (r, p) in got.iter().zip(&ps) {
+                let want = (r - refs.random) / (refs.expert - refs.random);
+                assert!(
+                    (p - want).abs() < 1e-12,
+                    "{method} seed {s}: P {p} of return {r}"
+                );
+            }
             let first = EVAL_SEED_OFFSET + s as u64;
             assert_eq!(env_seeds, vec![first, first + 1], "{method} seed {s}");
         }

@@ -14,7 +14,7 @@ pub const FILE: &str = "episodes.csv";
 /// The `method` column of an expert agent's episodes.
 pub const AGENT_METHOD: &str = "expert-agent";
 
-/// One seed's evaluation episodes.
+/// One seed's evaluation episodes (their P are the row's `episode_p` of the same seed).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SeedEpisodes {
     /// The run's seed.
@@ -23,8 +23,6 @@ pub struct SeedEpisodes {
     pub first_env_seed: u64,
     /// Every episode's return, in episode order.
     pub returns: Vec<f64>,
-    /// Every episode's P against the run's references, in the same order.
-    pub p: Vec<f64>,
 }
 
 /// `episodes.csv`: a header, then one line per episode of every row's seeds (the agents' with
@@ -34,15 +32,25 @@ pub fn csv(rows: &[ResultRow], agents: &[AgentRow]) -> String {
     let mut out = String::from("task,method,seed,episode,env_seed,return,p\n");
     let all = rows
         .iter()
-        .map(|r| (r.task.as_str(), r.method.as_str(), &r.seed_episodes))
-        .chain(
-            agents
-                .iter()
-                .map(|a| (a.task.as_str(), AGENT_METHOD, &a.seed_episodes)),
-        );
-    for (task, method, seeds) in all {
-        for s in seeds {
-            for (k, (ret, p)) in s.returns.iter().zip(&s.p).enumerate() {
+        .map(|r| {
+            (
+                r.task.as_str(),
+                r.method.as_str(),
+                &r.seed_episodes,
+                &r.episode_p,
+            )
+        })
+        .chain(agents.iter().map(|a| {
+            (
+                a.task.as_str(),
+                AGENT_METHOD,
+                &a.seed_episodes,
+                &a.episode_p,
+            )
+        }));
+    for (task, method, seeds, episode_p) in all {
+        for (s, ps) in seeds.iter().zip(episode_p) {
+            for (k, (ret, p)) in s.returns.iter().zip(ps).enumerate() {
                 let env_seed = if k < MAX_OUTSIDE_EPISODES {
                     s.first_env_seed.wrapping_add(k as u64).to_string()
                 } else {

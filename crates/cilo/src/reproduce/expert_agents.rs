@@ -173,14 +173,12 @@ pub fn evaluate_row(
     let mut terminated = 0;
     for &(seed, dir, episodes) in runs {
         let s = evaluate_outside_policy(dir, &agent.spec(), agent.zero_pad, episodes)?;
-        let p = s.references.p_of(&s.returns);
+        episode_p.push(s.references.p_of(&s.returns));
         seed_episodes.push(SeedEpisodes {
             seed,
             first_env_seed: s.first_seed,
-            returns: s.returns.clone(),
-            p: p.clone(),
+            returns: s.returns,
         });
-        episode_p.push(p);
         seeds.push(seed);
         p_seeds.push(s.p_mean);
         terminated += s.terminated;
