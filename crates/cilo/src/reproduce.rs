@@ -23,6 +23,7 @@ use crate::run::machine::Machine;
 use crate::run::metrics_log::{IterationMetrics, MetricsLog};
 use crate::run::plot::{draw_png, Curve, Panel};
 
+pub mod compare;
 pub mod episodes_file;
 pub mod expert_agents;
 pub mod intervals;

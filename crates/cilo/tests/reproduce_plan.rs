@@ -773,6 +773,34 @@ fn the_expert_agent_plays_every_seed_s_episodes_and_a_plan_it_cannot_serve_is_re
         (seeds[0] - seeds[1]).abs() > 1e-3,
         "the seeds' episodes tell apart: {seeds:?}"
     );
+    // `cilo compare` reads the directory back: each row's seeds score what the tables say,
+    // and the references it infers from the returns are the runs'.
+    let source = cilo::reproduce::compare::Source::parse(out.to_str().unwrap()).unwrap();
+    let compared = cilo::reproduce::compare::read(&[source]).unwrap();
+    let methods: Vec<&str> = compared.rows.iter().map(|r| r.method.as_str()).collect();
+    assert_eq!(methods, ["bc", "expert-agent"]);
+    let agent_row = &compared.rows[1];
+    for (got, want) in agent_row.p_seeds().iter().zip(&seeds) {
+        assert!((got - want).abs() < 1e-4, "{got} against {want}");
+    }
+    let results = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = results.lines().map(|l| l.split(',').collect()).collect();
+    let col = rows[0].iter().position(|h| *h == "p_seeds").unwrap();
+    let bc_seeds: Vec<f64> = rows[1][col]
+        .split(';')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(compared.rows[0].seeds.len(), bc_seeds.len());
+    for (got, want) in compared.rows[0].p_seeds().iter().zip(&bc_seeds) {
+        assert!((got - want).abs() < 1e-4, "{got} against {want}");
+    }
+    let refs = cilo::algo::trainer::open_run(&out.join("runs").join(DEMO_ENV).join("bc/seed0"))
+        .unwrap()
+        .3;
+    if let Some((_, r)) = compared.references.first() {
+        assert!((r.expert - refs.expert).abs() < 1e-6 * refs.expert.abs().max(1.0));
+        assert!((r.random - refs.random).abs() < 1e-6 * refs.expert.abs().max(1.0));
+    }
     // Tabled again without the agents, the directory drops their table.
     let mut without = p.clone();
     without.expert_agents = None;

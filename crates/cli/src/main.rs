@@ -24,6 +24,8 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Reproduce the paper: every task x method x seed, the results table and the curves.
     Reproduce(cmd::reproduce::Args),
+    /// Compare rows of several reproductions from their episodes.csv, with bootstrap intervals.
+    Compare(cmd::compare::Args),
     /// List the environments with their observation and action sizes and bounds.
     Envs(cmd::envs::Args),
     /// Replay an action sequence from a given state and record what the environment returns.
@@ -47,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(args) => cmd::train::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Reproduce(args) => cmd::reproduce::run(args),
+        Command::Compare(args) => cmd::compare::run(args),
         Command::Envs(args) => cmd::envs::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Signature(args) => cmd::signature::run(args),
