@@ -241,7 +241,7 @@ pub fn reproduce(
         for (task, expert) in plan.tasks.iter().zip(&plan.experts) {
             let env = Config::resolve(&plan.preset, task, None, &task_overrides(plan, task)?)?.env;
             let agent = expert_agents::agent_for(root, expert)?;
-            expert_agents::check(&agent, &env, plan.eval_episodes)?;
+            expert_agents::check(&agent, &env)?;
             agents.push((task, agent));
         }
     }

@@ -683,15 +683,7 @@ fn the_expert_agent_plays_every_seed_s_episodes_and_a_plan_it_cannot_serve_is_re
     p.expert_agents = Some(agents.clone());
     let out = tmp.path().join("out");
 
-    // Refused before anything is made: more episodes than replay one by one, and a set no agent
-    // is known for.
-    let mut many = p.clone();
-    many.eval_episodes = 51;
-    let e = reproduce(&many, &out, |_| {}, |_, _| {}).unwrap_err();
-    assert!(
-        e.to_string().contains("at most 50") && e.to_string().contains("51"),
-        "{e}"
-    );
+    // Refused before anything is made: a set no agent is known for.
     let unknown = tmp.path().join(format!("{DEMO_ENV}_mine.npz"));
     std::fs::copy(&expert, &unknown).unwrap();
     let mut other = p.clone();

@@ -852,7 +852,7 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
 
 #[test]
 fn an_outside_policy_plays_the_run_s_own_episodes_against_its_references() {
-    use cilo::algo::{evaluate_outside_policy, MAX_OUTSIDE_EPISODES};
+    use cilo::algo::evaluate_outside_policy;
     use cilo::data::{collect, Budget};
     let tmp = tempfile::tempdir().unwrap();
     let cfg = small_config(1);
@@ -910,16 +910,20 @@ fn an_outside_policy_plays_the_run_s_own_episodes_against_its_references() {
     };
     let s = evaluate_outside_policy(&dir, "random", false, other).unwrap();
     assert_eq!((s.first_seed, s.returns.clone()), (77, collected(77, 4)));
-    // Clear errors: too many episodes to replay, a policy file that is not there.
-    let e = evaluate_outside_policy(
-        &dir,
-        "random",
-        false,
-        Episodes::from(MAX_OUTSIDE_EPISODES + 1),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("1 to 50") && e.contains("51"), "{e}");
+    // Past 50 episodes the later ones continue in the evaluation's 50 copies; the first 50
+    // are still those of seeds 77 + k.
+    let many = Episodes {
+        count: 53,
+        first_seed: Some(77),
+    };
+    let s = evaluate_outside_policy(&dir, "random", false, many).unwrap();
+    assert_eq!((s.episodes, s.returns.len()), (53, 53));
+    assert_eq!(s.returns[..50], collected(77, 50)[..]);
+    // Clear errors: no episode, a policy file that is not there.
+    let e = evaluate_outside_policy(&dir, "random", false, Episodes::from(0))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at least one"), "{e}");
     let missing = tmp.path().join("missing.npy");
     let e = evaluate_outside_policy(&dir, missing.to_str().unwrap(), false, Episodes::from(5))
         .unwrap_err()

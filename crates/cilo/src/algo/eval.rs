@@ -21,6 +21,11 @@ use envs::VecEnv;
 /// collision) these episodes are none of theirs.
 pub const EVAL_SEED_OFFSET: u64 = 1 << 40;
 
+/// The environment copies an evaluation plays its episodes in: episode `k` in copy `k mod
+/// 50` (of `min(episodes, 50)`), whose first episode is reset with the evaluation's first seed
+/// plus `k` and whose later ones continue its generator.
+pub const EVAL_COPIES: usize = 50;
+
 /// Which fresh episodes an evaluation plays: how many, and from which environment seed. Episode
 /// `k` of the first 50 (one per environment copy) is reset with seed `first + k`; episodes past
 /// 50 restart the copies without a new seed, continuing each copy's own generator.
@@ -499,7 +504,7 @@ fn evaluate_with(
     let first_seed = episodes.first_for(cfg.seed);
     let episodes = episodes.count;
     let ckpt = checkpoint_dir(dir, which)?;
-    let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, 50), threads.max(1))?;
+    let mut venv = VecEnv::new(&cfg.env, episodes.clamp(1, EVAL_COPIES), threads.max(1))?;
     let (d, a) = (venv.obs_dim(), venv.action_dim());
     let (low, high) = {
         let s = venv.action_space();

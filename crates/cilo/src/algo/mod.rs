@@ -22,7 +22,7 @@ pub use eval::{
     EVAL_SEED_OFFSET,
 };
 pub use labels::{label_report, LabelReport};
-pub use outside_policy::{evaluate_outside_policy, OutsideScore, MAX_OUTSIDE_EPISODES};
+pub use outside_policy::{evaluate_outside_policy, play_run_episode, OutsideScore};
 pub use trainer::{rng_for, References, Trainer};
 
 use std::path::Path;

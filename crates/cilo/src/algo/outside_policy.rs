@@ -4,19 +4,16 @@
 
 use std::path::Path;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::Serialize;
 
-use super::eval::{EpisodeSpread, Episodes};
+use super::eval::{EpisodeSpread, Episodes, EVAL_COPIES};
 use super::steps::mean_std;
 use super::trainer::{open_run, References};
 use super::TrainError;
-use crate::data::{collect, Budget};
-use crate::policy::{load_policy, BoxBounds};
-
-/// The most episodes an outside policy can be scored on. `cilo eval` plays a run's episodes in
-/// 50 environment copies, copy `k` from seed `first + k`; later episodes continue in the same
-/// copies, so only the first 50 start states can be replayed one by one.
-pub const MAX_OUTSIDE_EPISODES: usize = 50;
+use crate::policy::{load_policy, BoxBounds, Policy};
 
 /// What [`evaluate_outside_policy`] reports.
 #[derive(Debug, Clone, Serialize)]
@@ -27,7 +24,8 @@ pub struct OutsideScore {
     pub env: String,
     /// Episodes played.
     pub episodes: usize,
-    /// The environment seed of the first episode (episode `k`: this + `k`).
+    /// The environment seed of the first episode (episode `k < 50`: this + `k`; later ones
+    /// continue in the 50 copies, see [`play_run_episode`]).
     pub first_seed: u64,
     /// Mean P.
     pub p_mean: f64,
@@ -56,12 +54,10 @@ pub fn evaluate_outside_policy(
     zero_pad: bool,
     episodes: Episodes,
 ) -> Result<OutsideScore, TrainError> {
-    if episodes.count == 0 || episodes.count > MAX_OUTSIDE_EPISODES {
-        return Err(TrainError::Corrupt(format!(
-            "an outside policy plays 1 to {MAX_OUTSIDE_EPISODES} of the run's episodes (the start \
-             states that can be replayed one by one), not {}",
-            episodes.count
-        )));
+    if episodes.count == 0 {
+        return Err(TrainError::Corrupt(
+            "an outside policy plays at least one of the run's episodes, not 0".into(),
+        ));
     }
     let (cfg, _, _, references) = open_run(dir)?;
     let env = envs::make(&cfg.env)?;
@@ -70,38 +66,30 @@ pub fn evaluate_outside_policy(
         low: space.low.clone(),
         high: space.high.clone(),
     };
-    let obs_dim = env.obs_dim();
+    let (obs_dim, space_dim) = (env.obs_dim(), env.action_dim());
     drop(env);
     let policy = load_policy(spec, obs_dim, bounds, zero_pad)
         .map_err(|e| TrainError::Corrupt(format!("--policy {spec}: {e}")))?;
-    let first_seed = episodes.first_for(cfg.seed);
-    let budget = Budget {
-        episodes: Some(episodes.count),
-        steps: None,
-    };
-    // `collect` resets episode k with seed first + k, as the evaluation's copy k is reset.
-    let data = collect(&cfg.env, policy.as_ref(), budget, first_seed, &|_| {})
-        .map_err(|e| TrainError::Corrupt(format!("playing {spec} in {}: {e}", cfg.env)))?;
-    let returns = data.returns().unwrap_or(&[]).to_vec();
-    if returns.len() != episodes.count {
+    if policy.obs_dim() != obs_dim || policy.act_dim() != space_dim {
         return Err(TrainError::Corrupt(format!(
-            "playing {spec} in {}: {} episodes ended, {} were asked",
-            cfg.env,
-            returns.len(),
-            episodes.count
+            "--policy {spec}: it maps {} observations to {} actions, and {} has {obs_dim} and \
+             {space_dim}",
+            policy.obs_dim(),
+            policy.act_dim(),
+            cfg.env
         )));
     }
+    let first_seed = episodes.first_for(cfg.seed);
+    let played: Vec<(f64, bool)> = (0..episodes.count)
+        .into_par_iter()
+        .map(|k| play_run_episode(&cfg.env, policy.as_ref(), first_seed, episodes.count, k))
+        .collect::<Result<_, _>>()
+        .map_err(|e| TrainError::Corrupt(format!("playing {spec} in {}: {e}", cfg.env)))?;
+    let returns: Vec<f64> = played.iter().map(|&(r, _)| r).collect();
+    let terminated = played.iter().filter(|&&(_, t)| t).count();
     let p = references.p_of(&returns);
     let (p_mean, p_std) = mean_std(&p);
     let (aer_mean, aer_std) = mean_std(&returns);
-    // An episode ended by the task's rule has its last transition marked terminal.
-    let terminated = match &data.terminals {
-        Some(t) => data
-            .episodes()
-            .filter(|r| !r.is_empty() && t[r.end - 1])
-            .count(),
-        None => 0,
-    };
     Ok(OutsideScore {
         policy: spec.to_string(),
         env: cfg.env.clone(),
@@ -116,4 +104,117 @@ pub fn evaluate_outside_policy(
         terminated,
         references,
     })
+}
+
+/// Plays episode `k` of an evaluation of `count` episodes from environment seed `first` as
+/// `cilo eval` plays it: in environment copy `i = k mod n` of `n = min(count, 50)`, which is
+/// reset with seed `first + i` and, after each of its episodes, without a seed (continuing its
+/// generator), so that its `k div n`-th episode starts after as many unseeded resets. Returns
+/// the episode's return and whether it ended by the task's rule (a fall) before the time limit.
+/// A stochastic policy draws from a generator of its own per episode.
+pub fn play_run_episode(
+    spec: &str,
+    policy: &dyn Policy,
+    first: u64,
+    count: usize,
+    k: usize,
+) -> Result<(f64, bool), envs::EnvError> {
+    play_copy_episode(spec, policy, first, count.clamp(1, EVAL_COPIES), k)
+}
+
+/// Episode `k` of a rollout over `n` environment copies reset with seeds `first + i`: copy
+/// `k mod n`'s episode `k div n` (see [`super::rollout::rollout`]).
+fn play_copy_episode(
+    spec: &str,
+    policy: &dyn Policy,
+    first: u64,
+    n: usize,
+    k: usize,
+) -> Result<(f64, bool), envs::EnvError> {
+    let mut env = envs::make(spec)?;
+    let mut obs = env.reset(Some(first.wrapping_add((k % n) as u64)));
+    for _ in 0..k / n {
+        obs = env.reset(None);
+    }
+    let space = env.action_space();
+    let (low, high) = (space.low.clone(), space.high.clone());
+    let mut rng = ChaCha8Rng::seed_from_u64(first);
+    rng.set_stream(k as u64);
+    let mut ret = 0.0;
+    for t in 0..env.max_episode_steps().max(1) {
+        let action: Vec<f64> = policy
+            .act(&obs, t, &mut rng)
+            .iter()
+            .zip(low.iter().zip(&high))
+            .map(|(a, (l, h))| a.clamp(*l, *h))
+            .collect();
+        let step = env.step(&action)?;
+        ret += step.reward;
+        obs = step.obs;
+        if step.terminated {
+            return Ok((ret, true));
+        }
+        if step.truncated {
+            break;
+        }
+    }
+    Ok((ret, false))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::rollout::{rollout, Episode};
+    use envs::VecEnv;
+    use rand::RngCore;
+
+    /// A deterministic controller of InvertedPendulum that keeps the pole up for a while,
+    /// longer from some start states than from others.
+    struct Lean(f64);
+
+    impl Policy for Lean {
+        fn obs_dim(&self) -> usize {
+            4
+        }
+        fn act_dim(&self) -> usize {
+            1
+        }
+        fn act(&self, obs: &[f64], _step: usize, _rng: &mut dyn RngCore) -> Vec<f64> {
+            vec![(self.0 * (obs[1] + 0.3 * obs[3]) + 0.2 * obs[0]).clamp(-3.0, 3.0)]
+        }
+    }
+
+    fn rolled_out(policy: &Lean, copies: usize, episodes: usize, seed: u64) -> Vec<Episode> {
+        let mut venv = VecEnv::new("InvertedPendulum-v5", copies, 1).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        rollout(
+            &mut venv,
+            episodes,
+            seed,
+            |rows, n| {
+                Ok((0..n)
+                    .flat_map(|i| policy.act(&rows[i * 4..(i + 1) * 4], 0, &mut rng))
+                    .collect())
+            },
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn an_episode_past_the_copies_starts_where_the_rollout_starts_it_whatever_the_policy() {
+        let (copies, episodes, seed) = (3, 8, 100);
+        let a = rolled_out(&Lean(2.0), copies, episodes, seed);
+        let b = rolled_out(&Lean(6.0), copies, episodes, seed);
+        // The episodes end at different steps, so copies free up in another order.
+        let lens: Vec<usize> = a.iter().map(|e| e.len).collect();
+        assert!(lens.iter().any(|&l| l != lens[0]), "{lens:?}");
+        assert_ne!(lens, b.iter().map(|e| e.len).collect::<Vec<_>>());
+        for k in 0..episodes {
+            assert_eq!(a[k].states[..4], b[k].states[..4], "episode {k}'s start");
+            // Replayed alone, episode k is the rollout's, return and fall.
+            let alone = play_copy_episode("InvertedPendulum-v5", &Lean(2.0), seed, copies, k);
+            assert_eq!(alone.unwrap(), (a[k].ret, a[k].terminated), "episode {k}");
+        }
+    }
 }

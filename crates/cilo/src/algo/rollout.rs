@@ -51,9 +51,10 @@ where
     let sig_error: Mutex<Option<pathsig::SigError>> = Mutex::new(None);
     rayon::in_place_scope(|scope| -> Result<(), RolloutError> {
         let mut obs = venv.reset(Some(seed)).to_vec();
-        // Which episode each copy is running (None: finished its share).
+        // Which episode each copy is running (None: finished its share). Copy i runs episodes
+        // i, i + n, ... whatever their lengths, so that episode k's start state (copy k mod n
+        // after k div n automatic resets) is the same for every policy.
         let mut current: Vec<Option<usize>> = (0..n).map(|i| (i < episodes).then_some(i)).collect();
-        let mut next_episode = n.min(episodes);
         let mut paths: Vec<Vec<f64>> = (0..n).map(|i| obs[i * d..(i + 1) * d].to_vec()).collect();
         let mut acts: Vec<Vec<f64>> = vec![Vec::new(); n];
         let mut rets = vec![0.0; n];
@@ -111,10 +112,7 @@ where
                     signature: Vec::new(),
                 };
                 let index = current[i].expect("active copies run an episode");
-                current[i] = (next_episode < episodes).then_some(next_episode);
-                if current[i].is_some() {
-                    next_episode += 1;
-                }
+                current[i] = (index + n < episodes).then_some(index + n);
                 let (results, sig_error) = (&results, &sig_error);
                 scope.spawn(move |_| {
                     let mut episode = episode;

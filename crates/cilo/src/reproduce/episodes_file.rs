@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::expert_agents::AgentRow;
 use super::ResultRow;
-use crate::algo::MAX_OUTSIDE_EPISODES;
+use crate::algo::eval::EVAL_COPIES;
 
 /// The name of the file in a reproduction's directory.
 pub const FILE: &str = "episodes.csv";
@@ -51,7 +51,7 @@ pub fn csv(rows: &[ResultRow], agents: &[AgentRow]) -> String {
     for (task, method, seeds, episode_p) in all {
         for (s, ps) in seeds.iter().zip(episode_p) {
             for (k, (ret, p)) in s.returns.iter().zip(ps).enumerate() {
-                let env_seed = if k < MAX_OUTSIDE_EPISODES {
+                let env_seed = if k < EVAL_COPIES {
                     s.first_env_seed.wrapping_add(k as u64).to_string()
                 } else {
                     String::new()

@@ -17,7 +17,7 @@ use super::episodes_file::SeedEpisodes;
 use super::intervals::{difference_interval, Verdict};
 use super::ResultRow;
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
-use crate::algo::{evaluate_outside_policy, Episodes, TrainError, MAX_OUTSIDE_EPISODES};
+use crate::algo::{evaluate_outside_policy, Episodes, TrainError};
 use crate::policy::{load_policy, BoxBounds};
 
 /// The agents of the expert sets, by the set's file name without `.npz`.
@@ -112,13 +112,8 @@ pub fn agent_for(root: &Path, expert: &Path) -> Result<ExpertAgent, TrainError> 
 }
 
 /// Checks, before anything is trained, that `agent` loads and acts in `env` (its observation
-/// and action lengths), and that `episodes` per seed can be replayed for it.
-pub fn check(agent: &ExpertAgent, env: &str, episodes: usize) -> Result<(), TrainError> {
-    if episodes > MAX_OUTSIDE_EPISODES {
-        return Err(TrainError::Corrupt(format!(
-            "--expert-agents plays at most {MAX_OUTSIDE_EPISODES} evaluation episodes per seed (the start states that can be replayed one by one), and --episodes is {episodes}; ask for at most {MAX_OUTSIDE_EPISODES}, or leave out --expert-agents"
-        )));
-    }
+/// and action lengths).
+pub fn check(agent: &ExpertAgent, env: &str) -> Result<(), TrainError> {
     let e = envs::make(env)?;
     let space = e.action_space();
     let bounds = BoxBounds {

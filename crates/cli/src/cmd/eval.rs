@@ -51,7 +51,7 @@ pub struct Args {
     #[arg(long, value_name = "K", conflicts_with_all = ["checkpoint", "ensemble", "labels"])]
     snapshots: Option<usize>,
     /// Instead of the run's pi: another policy, played on the run's own evaluation episodes (the
-    /// first 50 at most) in the run's environment and scored with the run's references.
+    /// same start states, past the 50th too) in the run's environment and scored with the run's references.
     /// `random`, an SB3 RL-Zoo agent `.zip`, or a linear controller `W.npy`, as `cilo collect
     /// --policy` takes them; for example the zoo agent that recorded the run's expert data.
     #[arg(long, value_name = "POLICY",
