@@ -181,9 +181,10 @@ impl Source {
         let bad = || CompareError::BadSource {
             arg: arg.to_string(),
         };
+        // A path that exists is a path, even with a `=` in it.
         let (label, path) = match arg.split_once('=') {
-            Some((l, p)) => (l.to_string(), p),
-            None => (arg.trim_end_matches('/').to_string(), arg),
+            Some((l, p)) if !Path::new(arg).exists() => (l.to_string(), p),
+            _ => (arg.trim_end_matches('/').to_string(), arg),
         };
         if label.is_empty() || path.is_empty() {
             return Err(bad());
@@ -578,6 +579,10 @@ pub struct Difference {
     pub diff: f64,
     /// Its 95% interval (both rows resampled independently, as in `results.md`).
     pub interval: Interval,
+    /// The 95% interval of the paired difference, episode by episode on the same start
+    /// states: where both rows have the same seeds, each with the same start states and as many
+    /// episodes.
+    pub paired: Option<Interval>,
     /// Seeds the two rows share whose episodes start from the same states.
     pub same_starts: usize,
     /// Seeds the two rows share.
@@ -611,11 +616,21 @@ pub fn differences(c: &Comparison) -> Vec<Difference> {
                     n > 0 && s.env_seeds[..n] == t.env_seeds[..n]
                 })
                 .count();
+            let all_paired = same_starts == a.seeds.len()
+                && same_starts == b.seeds.len()
+                && shared.iter().all(|(s, t)| s.p.len() == t.p.len());
+            let pairs: Vec<(&[f64], &[f64])> =
+                shared.iter().map(|(s, t)| (&s.p[..], &t.p[..])).collect();
             out.push(Difference {
                 cilo: i,
                 other: j,
                 diff: a.p_mean_std().0 - b.p_mean_std().0,
                 interval,
+                paired: if all_paired {
+                    intervals::paired_difference_interval(&pairs)
+                } else {
+                    None
+                },
                 same_starts,
                 shared_seeds: shared.len(),
             });
@@ -660,11 +675,18 @@ pub fn markdown(c: &Comparison) -> String {
     }
     let diffs = differences(c);
     if !diffs.is_empty() {
-        md.push_str("\n**CILO against the other rows of its task.** CILO's P minus the row's, the two rows resampled independently: ahead or behind where the 95% interval leaves out zero, not separated where it holds it. \"Same start states\" counts the seeds both rows have whose episodes start from the same states; rows from other machines also differ in rounding.\n\n| task | CILO row | against | CILO - row | 95% interval | CILO is | same start states |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("\n**CILO against the other rows of its task.** CILO's P minus the row's, the two rows resampled independently: ahead or behind where the 95% interval leaves out zero, not separated where it holds it. \"Same start states\" counts the seeds both rows have whose episodes start from the same states. Where every seed of both rows is one of those, the paired interval resamples episode indices, each drawn index taking both rows' episode from that start state, so that how hard a start state is cancels out (a tighter measure of the same difference). Rows from other machines also differ in rounding.\n\n| task | CILO row | against | CILO - row | 95% interval | CILO is | same start states | paired 95% interval | CILO is, paired |\n|---|---|---|---|---|---|---|---|---|\n");
         for d in &diffs {
             let (a, b) = (&c.rows[d.cilo], &c.rows[d.other]);
+            let (paired, paired_word) = match d.paired {
+                Some(p) => (
+                    format!("[{:+.3}, {:+.3}]", p.lo, p.hi),
+                    Verdict::of(p).word(),
+                ),
+                None => ("-".to_string(), "-"),
+            };
             md.push_str(&format!(
-                "| {} | {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} | {} of {} seeds |\n",
+                "| {} | {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} | {} of {} seeds | {paired} | {paired_word} |\n",
                 a.task,
                 row_name(a),
                 row_name(b),
@@ -759,6 +781,8 @@ mod tests {
         assert_eq!(Verdict::of(d[0].interval), Verdict::Ahead);
         assert_eq!((d[0].same_starts, d[0].shared_seeds), (1, 1));
         assert_eq!((d[1].same_starts, d[1].shared_seeds), (1, 1));
+        // Against BC (seed 0 only) CILO's seed 1 has no partner: not paired, nor against BCO.
+        assert_eq!((d[0].paired, d[1].paired), (None, None));
         let md = markdown(&c);
         assert!(md.contains("| T | `x` cilo | `x` bc | +0.185 |"), "{md}");
     }
@@ -782,6 +806,19 @@ mod tests {
         assert_eq!((d[0].cilo, d[0].other), (0, 1));
         assert!((d[0].diff + 0.05).abs() < 1e-12);
         assert_eq!((d[0].same_starts, d[0].shared_seeds), (0, 1));
+        assert_eq!(d[0].paired, None, "other start states");
+        // The same start states: paired, and the 0.05 gap on every episode is all it sees.
+        let b = write(
+            dir.path(),
+            "b.csv",
+            &seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]),
+        );
+        let d = differences(&read(&[source("one", &a), source("two", &b)]).unwrap());
+        let p = d[0].paired.expect("one seed, the same start states");
+        assert!(
+            (p.lo + 0.05).abs() < 1e-12 && (p.hi + 0.05).abs() < 1e-12,
+            "{p:?}"
+        );
     }
 
     #[test]
@@ -875,5 +912,9 @@ mod tests {
             ("two nets", dir.path().join("x.csv"))
         );
         assert!(Source::parse("=x").is_err() && Source::parse("x=").is_err());
+        let odd = dir.path().join("a=b");
+        std::fs::create_dir(&odd).unwrap();
+        let s = Source::parse(odd.to_str().unwrap()).unwrap();
+        assert_eq!(s.file, odd.join(FILE));
     }
 }

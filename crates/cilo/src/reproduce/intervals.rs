@@ -116,6 +116,29 @@ pub fn difference_interval(a: &[Vec<f64>], b: &[Vec<f64>]) -> Option<Interval> {
     Some(percentile_interval(&mut values))
 }
 
+/// The 95% interval of the paired difference of two rows scored on the same start states:
+/// `pairs[i]` is seed i's episode scores under the two rows, episode k of both from the same
+/// start state. The seeds are drawn with replacement, then, within each, episode indices, each
+/// drawn index taking both rows' episode, so that how hard a start state is cancels out. `None`
+/// when there is no pair, or a pair's two lists differ in length or are empty.
+pub fn paired_difference_interval(pairs: &[(&[f64], &[f64])]) -> Option<Interval> {
+    if pairs.is_empty()
+        || pairs
+            .iter()
+            .any(|(a, b)| a.len() != b.len() || a.is_empty())
+    {
+        return None;
+    }
+    let diffs: Vec<Vec<f64>> = pairs
+        .iter()
+        .map(|(a, b)| a.iter().zip(b.iter()).map(|(x, y)| x - y).collect())
+        .collect();
+    let seeds: Vec<&Vec<f64>> = diffs.iter().collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(DRAW_SEED);
+    let mut values: Vec<f64> = (0..RESAMPLES).map(|_| draw(&seeds, &mut rng)).collect();
+    Some(percentile_interval(&mut values))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,5 +186,33 @@ mod tests {
         let n = difference_interval(&near, &low).unwrap();
         assert_eq!(Verdict::of(n), Verdict::NotSeparated, "{n:?}");
         assert_eq!(difference_interval(&low, &[]), None);
+    }
+
+    #[test]
+    fn a_small_gap_on_the_same_start_states_is_told_apart_when_paired() {
+        // Start states of very different difficulty, and one row 0.01 above the other on each.
+        let hard: Vec<Vec<f64>> = (0..3).map(|_| episodes(0.8, 0.3, 50)).collect();
+        let better: Vec<Vec<f64>> = hard
+            .iter()
+            .map(|s| s.iter().map(|p| p + 0.01).collect())
+            .collect();
+        let unpaired = difference_interval(&better, &hard).unwrap();
+        assert_eq!(Verdict::of(unpaired), Verdict::NotSeparated, "{unpaired:?}");
+        let pairs: Vec<(&[f64], &[f64])> = better
+            .iter()
+            .zip(&hard)
+            .map(|(a, b)| (&a[..], &b[..]))
+            .collect();
+        let paired = paired_difference_interval(&pairs).unwrap();
+        assert!(
+            (paired.lo - 0.01).abs() < 1e-12 && (paired.hi - 0.01).abs() < 1e-12,
+            "{paired:?}"
+        );
+        assert_eq!(Verdict::of(paired), Verdict::Ahead);
+        assert_eq!(
+            paired_difference_interval(&[(&[0.1][..], &[0.1, 0.2][..])]),
+            None
+        );
+        assert_eq!(paired_difference_interval(&[]), None);
     }
 }
