@@ -832,7 +832,7 @@ fn write_results(
 ) -> Result<(), TrainError> {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
     let mut csv = String::from(
-        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95\n",
+        "task,method,seeds,p_mean,p_std,p_last,aer_mean,aer_std,expert_return,random_return,iterations,iterations_to_p09,env_steps_to_p09,wall_secs,peak_mb,peak_runs_in_process,peak_iterations_recorded,p_lo95,p_hi95,p_seeds,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,p_episode_median,episodes_failed,episodes,p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95,cilo_minus_this_paired_lo95,cilo_minus_this_paired_hi95\n",
     );
     let settings = if plan.overrides.is_empty() {
         "none".to_string()
@@ -905,8 +905,11 @@ fn write_results(
                 e.p_mean, e.spread.p_median, e.spread.failed, e.spread.episodes, e.p_first_seed
             )
         });
+        let paired_cells = vs
+            .and_then(|c| c.paired)
+            .map_or(",".to_string(), |p| format!("{:.4},{:.4}", p.lo, p.hi));
         csv.push_str(&format!(
-            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{},{},{}\n",
+            "{},{},{},{:.4},{:.4},{:.4},{:.2},{:.2},{:.2},{:.2},{},{},{},{:.1},{},{},{},{:.4},{:.4},{},{},{:.4},{},{},{},{},{}\n",
             r.task,
             r.method,
             r.seeds,
@@ -942,7 +945,8 @@ fn write_results(
             spread.failed,
             spread.episodes,
             ensemble_cells,
-            snapshot_rows::csv_cells(r)
+            snapshot_rows::csv_cells(r),
+            paired_cells
         ));
         md.push_str(&format!(
             "| {} | {} | {} | {:.3} +- {:.3} | {:.1} +- {:.1} | {:.3} | {:.1} / {:.1} | {} | {} ({}) | {:.0} s | {} |\n",
@@ -1015,6 +1019,9 @@ fn write_results(
 struct AgainstCilo {
     diff: f64,
     interval: Interval,
+    /// The paired interval, episode by episode, where both rows' seeds played the same start
+    /// states (within one reproduction they do, but for rows whose seeds differ).
+    paired: Option<Interval>,
 }
 
 /// For each row other than a CILO one, CILO's mean P minus the row's, where the table has a
@@ -1032,6 +1039,10 @@ fn against_cilo(rows: &[ResultRow]) -> Vec<Option<AgainstCilo>> {
             Some(AgainstCilo {
                 diff: cilo.p_mean - r.p_mean,
                 interval,
+                paired: episodes_file::paired_interval(
+                    (&cilo.seed_episodes, &cilo.episode_p),
+                    (&r.seed_episodes, &r.episode_p),
+                ),
             })
         })
         .collect()
@@ -1076,11 +1087,17 @@ fn uncertainty_section(rows: &[ResultRow], against: &[Option<AgainstCilo>]) -> S
         .collect();
     if !pairs.is_empty() {
         md.push_str(
-            "\n**CILO against the other methods.** CILO's P minus the method's, both rows resampled as above, independently: ahead or behind where the 95% interval of the difference leaves out zero, not separated where it holds it.\n\n| task | method | CILO - method | 95% interval | CILO is |\n|---|---|---|---|---|\n",
+            "\n**CILO against the other methods.** CILO's P minus the method's, both rows resampled as above, independently: ahead or behind where the 95% interval of the difference leaves out zero, not separated where it holds it. Every method of a seed plays the same start states, so the paired interval resamples the seeds and then episode indices, each drawn index taking both rows' episode from that start state: how hard a start state is cancels out, and what is left is the methods' difference (`-` where the rows' seeds differ).\n\n| task | method | CILO - method | 95% interval | CILO is | paired 95% interval | CILO is, paired |\n|---|---|---|---|---|---|---|\n",
         );
         for (r, a) in pairs {
+            let (paired, paired_word) = a.paired.map_or(("-".to_string(), "-"), |p| {
+                (
+                    format!("[{:+.3}, {:+.3}]", p.lo, p.hi),
+                    Verdict::of(p).word(),
+                )
+            });
             md.push_str(&format!(
-                "| {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} |\n",
+                "| {} | {} | {:+.3} | [{:+.3}, {:+.3}] | {} | {paired} | {paired_word} |\n",
                 r.task,
                 r.method,
                 a.diff,
@@ -1285,15 +1302,43 @@ mod tests {
                 .iter()
                 .map(|&c| (0..50).map(|i| c - 0.05 + 0.1 * i as f64 / 49.0).collect())
                 .collect();
+            r.seed_episodes = (0..3)
+                .map(|s| SeedEpisodes {
+                    seed: s,
+                    first_env_seed: (1 << 40) + s,
+                    returns: vec![0.0; 50],
+                })
+                .collect();
             r
         };
-        let rows = vec![
+        let mut rows = vec![
             with("Hopper-v5", "cilo", [0.99, 1.0, 0.995]),
             with("Hopper-v5", "bc", [0.80, 0.81, 0.79]),
             with("Hopper-v5", "bco", [0.95, 1.05, 1.0]),
             with("Ant-v5", "bc", [0.5, 0.5, 0.5]),
+            with("Hopper-v5", "cilo-no-d", [0.985, 0.995, 0.99]),
         ];
+        // cilo-no-d's seed 2 played other start states: no paired interval.
+        rows[4].seed_episodes[2].first_env_seed += 7;
         let a = against_cilo(&rows);
+        // Paired, each seed's episodes are its P's difference apart (0.19, 0.19, 0.205): only
+        // the draw of seeds is left.
+        let p = a[1]
+            .unwrap()
+            .paired
+            .expect("the same seeds and start states");
+        assert!(
+            p.lo >= 0.19 - 1e-9 && p.hi <= 0.205 + 1e-9 && p.lo < p.hi,
+            "{p:?}"
+        );
+        // Against BCO the episodes' own spread cancels: only the seeds' differences are left.
+        let p = a[2].unwrap().paired.unwrap();
+        let unpaired = a[2].unwrap().interval;
+        assert!(
+            p.hi - p.lo < unpaired.hi - unpaired.lo,
+            "{p:?} {unpaired:?}"
+        );
+        assert!(a[4].unwrap().paired.is_none());
         assert!(a[0].is_none() && a[3].is_none(), "no CILO row for Ant");
         let bc = a[1].unwrap();
         assert!((bc.diff - 0.195).abs() < 1e-9, "{bc:?}");

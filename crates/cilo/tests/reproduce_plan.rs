@@ -554,19 +554,26 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
         csv.lines()
             .next()
             .unwrap()
-            .ends_with(",p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95"),
+            .ends_with(",p_ensemble,p_ensemble_episode_median,ensemble_episodes_failed,ensemble_episodes,p_first_seed,snapshots,p_snapshots,p_snapshots_std,p_snapshots_lo95,p_snapshots_hi95,cilo_minus_this_paired_lo95,cilo_minus_this_paired_hi95"),
         "{csv}"
     );
     for line in lines {
         assert_eq!(columns(line), header, "{csv}");
     }
-    // The row's last ten cells are its ensemble's figures, its first seed alone, and its
-    // seeds' snapshots.
+    // The row's ensemble's figures, its first seed alone, and its seeds' snapshots.
+    let names: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let cells: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
-    let tail: Vec<f64> = cells[cells.len() - 10..cells.len() - 5]
-        .iter()
-        .map(|c| c.parse().unwrap())
-        .collect();
+    let cell = |name: &str| cells[names.iter().position(|n| *n == name).unwrap()];
+    let tail: Vec<f64> = [
+        "p_ensemble",
+        "p_ensemble_episode_median",
+        "ensemble_episodes_failed",
+        "ensemble_episodes",
+        "p_first_seed",
+    ]
+    .iter()
+    .map(|c| cell(c).parse().unwrap())
+    .collect();
     let first_alone = rows_parts[0].p_seeds[0];
     assert!((tail[0] - a.p_mean).abs() < 1e-4, "{csv}");
     assert!((tail[1] - a.spread.p_median).abs() < 1e-4, "{csv}");
@@ -586,8 +593,10 @@ fn seeds_trained_in_parts_are_the_seeds_trained_together() {
     assert_eq!((s.k, &s.p_seeds), (1, &t.p_seeds));
     assert_eq!(s.p_seeds, rows_parts[0].p_seeds);
     assert_eq!(s.episode_p, rows_parts[0].episode_p);
-    assert_eq!(cells[cells.len() - 5], "1");
-    let p: f64 = cells[cells.len() - 4].parse().unwrap();
+    assert_eq!(cell("snapshots"), "1");
+    // A BC-only table has no CILO row to set it against.
+    assert_eq!(cell("cilo_minus_this_paired_lo95"), "");
+    let p: f64 = cell("p_snapshots").parse().unwrap();
     assert!((p - s.p_mean).abs() < 1e-4, "{csv}");
     assert!(md.contains("Each run's snapshots as one policy"), "{md}");
     assert!(

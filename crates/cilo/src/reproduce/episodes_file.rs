@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use super::expert_agents::AgentRow;
+use super::intervals::{paired_difference_interval, Interval};
 use super::ResultRow;
 use crate::algo::eval::EVAL_COPIES;
 
@@ -64,4 +65,28 @@ pub fn csv(rows: &[ResultRow], agents: &[AgentRow]) -> String {
         }
     }
     out
+}
+
+/// The paired interval of `a - b` ([`paired_difference_interval`]) for two rows given by their
+/// seeds' episodes and P (`seed_episodes`, `episode_p`), where they have the same seeds, each
+/// from the same first environment seed and with as many episodes, so that episode k of a seed
+/// started from the same state under both; `None` otherwise.
+pub fn paired_interval(
+    a: (&[SeedEpisodes], &[Vec<f64>]),
+    b: (&[SeedEpisodes], &[Vec<f64>]),
+) -> Option<Interval> {
+    let ((a_seeds, a_p), (b_seeds, b_p)) = (a, b);
+    let same = a_seeds.len() == a_p.len()
+        && b_seeds.len() == b_p.len()
+        && a_seeds.len() == b_seeds.len()
+        && a_seeds
+            .iter()
+            .zip(b_seeds)
+            .all(|(x, y)| x.seed == y.seed && x.first_env_seed == y.first_env_seed)
+        && a_p.iter().zip(b_p).all(|(x, y)| x.len() == y.len());
+    if !same {
+        return None;
+    }
+    let pairs: Vec<(&[f64], &[f64])> = a_p.iter().zip(b_p).map(|(x, y)| (&x[..], &y[..])).collect();
+    paired_difference_interval(&pairs)
 }

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::episodes_file::SeedEpisodes;
-use super::intervals::{difference_interval, Verdict};
+use super::intervals::{difference_interval, Interval, Verdict};
 use super::ResultRow;
 use crate::algo::eval::{EpisodeSpread, FAILED_BELOW};
 use crate::algo::{evaluate_outside_policy, Episodes, TrainError};
@@ -196,22 +196,27 @@ pub fn evaluate_row(
 
 /// CILO's row of the agent's task minus the agent, with the interval of the difference (both
 /// resampled as the table's rows are); `None` without a CILO row.
-fn cilo_minus(agent: &AgentRow, rows: &[ResultRow]) -> Option<(f64, super::intervals::Interval)> {
+fn cilo_minus(agent: &AgentRow, rows: &[ResultRow]) -> Option<(f64, Interval, Option<Interval>)> {
     let cilo = rows
         .iter()
         .find(|r| r.task == agent.task && r.method == "cilo")?;
     let i = difference_interval(&cilo.episode_p, &agent.episode_p)?;
-    Some((cilo.p_mean - agent.p_mean, i))
+    let paired = super::episodes_file::paired_interval(
+        (&cilo.seed_episodes, &cilo.episode_p),
+        (&agent.seed_episodes, &agent.episode_p),
+    );
+    Some((cilo.p_mean - agent.p_mean, i, paired))
 }
 
 /// `expert-agents.csv`: a header and one line per agent.
 pub fn csv(agents: &[AgentRow], rows: &[ResultRow]) -> String {
     let mut csv = String::from(
-        "task,expert_set,agent,seeds,p_mean,p_std,p_seeds,p_episode_median,episodes_failed,episodes,episodes_terminated,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95\n",
+        "task,expert_set,agent,seeds,p_mean,p_std,p_seeds,p_episode_median,episodes_failed,episodes,episodes_terminated,cilo_minus_this,cilo_minus_this_lo95,cilo_minus_this_hi95,cilo_minus_this_paired_lo95,cilo_minus_this_paired_hi95\n",
     );
     for a in agents {
-        let vs = cilo_minus(a, rows).map_or(",,".to_string(), |(d, i)| {
-            format!("{d:.4},{:.4},{:.4}", i.lo, i.hi)
+        let vs = cilo_minus(a, rows).map_or(",,,,".to_string(), |(d, i, p)| {
+            let paired = p.map_or(",".to_string(), |p| format!("{:.4},{:.4}", p.lo, p.hi));
+            format!("{d:.4},{:.4},{:.4},{paired}", i.lo, i.hi)
         });
         csv.push_str(&format!(
             "{},{},{},{},{:.4},{:.4},{},{:.4},{},{},{},{vs}\n",
@@ -241,7 +246,7 @@ pub fn section(agents: &[AgentRow], rows: &[ResultRow]) -> String {
         return String::new();
     }
     let mut md = format!(
-        "\n**The expert agents on the same episodes.** P's expert reference is the mean return of the expert set's own episodes, whose start states are not these. The agent that recorded each set (`--expert-agents`; `presets/expert-agents.toml` names it) played each seed's evaluation episodes, the start states the rows above were scored on, against the same references: where it is under 1.0 the set's episodes were luckier than these, and a learner level with it is as good as the expert here. CILO - agent resamples both as the rows are resampled above. Also in `{CSV_FILE}`.\n\n| task | agent (expert set) | seeds | P (mean +- std over seeds) | P of each seed | median episode P | episodes under P {FAILED_BELOW} | ended by a fall | CILO - agent | 95% interval | CILO is |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "\n**The expert agents on the same episodes.** P's expert reference is the mean return of the expert set's own episodes, whose start states are not these. The agent that recorded each set (`--expert-agents`; `presets/expert-agents.toml` names it) played each seed's evaluation episodes, the start states the rows above were scored on, against the same references: where it is under 1.0 the set's episodes were luckier than these, and a learner level with it is as good as the expert here. CILO - agent resamples both as the rows are resampled above, independently and, where the agent played every seed of CILO's row, paired (episode indices drawn for both at once, as in CILO against the other methods). Also in `{CSV_FILE}`.\n\n| task | agent (expert set) | seeds | P (mean +- std over seeds) | P of each seed | median episode P | episodes under P {FAILED_BELOW} | ended by a fall | CILO - agent | 95% interval | CILO is | paired 95% interval | CILO is, paired |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for a in agents {
         let seeds = a
@@ -250,9 +255,12 @@ pub fn section(agents: &[AgentRow], rows: &[ResultRow]) -> String {
             .map(|p| format!("{p:.3}"))
             .collect::<Vec<_>>()
             .join(", ");
-        let vs = cilo_minus(a, rows).map_or("- | - | -".to_string(), |(d, i)| {
+        let vs = cilo_minus(a, rows).map_or("- | - | - | - | -".to_string(), |(d, i, p)| {
+            let paired = p.map_or("- | -".to_string(), |p| {
+                format!("[{:+.3}, {:+.3}] | {}", p.lo, p.hi, Verdict::of(p).word())
+            });
             format!(
-                "{d:+.3} | [{:+.3}, {:+.3}] | {}",
+                "{d:+.3} | [{:+.3}, {:+.3}] | {} | {paired}",
                 i.lo,
                 i.hi,
                 Verdict::of(i).word()
