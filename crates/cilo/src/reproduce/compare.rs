@@ -724,6 +724,11 @@ mod tests {
         p
     }
 
+    /// A file of CILO's seed 0 on task `T`, its episodes from env seed `first` on.
+    fn cilo_seed0(dir: &Path, name: &str, first: u64, returns: &[f64]) -> PathBuf {
+        write(dir, name, &seed_lines("T", "cilo", 0, first, returns))
+    }
+
     /// Lines of one seed with P = (return - 0) / (100 - 0), starting from env seed `first`.
     fn seed_lines(task: &str, method: &str, seed: u64, first: u64, returns: &[f64]) -> String {
         returns
@@ -790,16 +795,8 @@ mod tests {
     #[test]
     fn cilo_rows_of_two_labels_are_compared_once_and_start_states_are_told_apart() {
         let dir = tempfile::tempdir().unwrap();
-        let a = write(
-            dir.path(),
-            "a.csv",
-            &seed_lines("T", "cilo", 0, 10, &[90.0, 91.0]),
-        );
-        let b = write(
-            dir.path(),
-            "b.csv",
-            &seed_lines("T", "cilo", 0, 500, &[95.0, 96.0]),
-        );
+        let a = cilo_seed0(dir.path(), "a.csv", 10, &[90.0, 91.0]);
+        let b = cilo_seed0(dir.path(), "b.csv", 500, &[95.0, 96.0]);
         let c = read(&[source("one", &a), source("two", &b)]).unwrap();
         let d = differences(&c);
         assert_eq!(d.len(), 1);
@@ -808,11 +805,7 @@ mod tests {
         assert_eq!((d[0].same_starts, d[0].shared_seeds), (0, 1));
         assert_eq!(d[0].paired, None, "other start states");
         // The same start states: paired, and the 0.05 gap on every episode is all it sees.
-        let b = write(
-            dir.path(),
-            "b.csv",
-            &seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]),
-        );
+        let b = cilo_seed0(dir.path(), "b.csv", 10, &[95.0, 96.0]);
         let d = differences(&read(&[source("one", &a), source("two", &b)]).unwrap());
         let p = d[0].paired.expect("one seed, the same start states");
         assert!(
@@ -869,11 +862,7 @@ mod tests {
     #[test]
     fn sources_that_disagree_on_references_or_give_a_seed_twice_are_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let a = write(
-            dir.path(),
-            "a.csv",
-            &seed_lines("T", "cilo", 0, 10, &[90.0, 91.0]),
-        );
+        let a = cilo_seed0(dir.path(), "a.csv", 10, &[90.0, 91.0]);
         // the same returns scored against an expert return of 200
         let b = write(
             dir.path(),
