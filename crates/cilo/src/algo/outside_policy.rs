@@ -4,8 +4,6 @@
 
 use std::path::Path;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -13,6 +11,7 @@ use super::eval::{EpisodeSpread, Episodes, EVAL_COPIES};
 use super::steps::mean_std;
 use super::trainer::{open_run, References};
 use super::TrainError;
+use crate::data::collect::{run_episode, CollectError, Start};
 use crate::policy::{load_policy, BoxBounds, Policy};
 
 /// What [`evaluate_outside_policy`] reports.
@@ -118,47 +117,32 @@ pub fn play_run_episode(
     first: u64,
     count: usize,
     k: usize,
-) -> Result<(f64, bool), envs::EnvError> {
+) -> Result<(f64, bool), CollectError> {
     play_copy_episode(spec, policy, first, count.clamp(1, EVAL_COPIES), k)
 }
 
 /// Episode `k` of a rollout over `n` environment copies reset with seeds `first + i`: copy
-/// `k mod n`'s episode `k div n` (see [`super::rollout::rollout`]).
+/// `k mod n`'s episode `k div n` (see [`super::rollout::rollout`]), played as `cilo collect`
+/// plays an episode.
 fn play_copy_episode(
     spec: &str,
     policy: &dyn Policy,
     first: u64,
     n: usize,
     k: usize,
-) -> Result<(f64, bool), envs::EnvError> {
-    let mut env = envs::make(spec)?;
-    let mut obs = env.reset(Some(first.wrapping_add((k % n) as u64)));
-    for _ in 0..k / n {
-        obs = env.reset(None);
-    }
-    let space = env.action_space();
-    let (low, high) = (space.low.clone(), space.high.clone());
-    let mut rng = ChaCha8Rng::seed_from_u64(first);
-    rng.set_stream(k as u64);
-    let mut ret = 0.0;
-    for t in 0..env.max_episode_steps().max(1) {
-        let action: Vec<f64> = policy
-            .act(&obs, t, &mut rng)
-            .iter()
-            .zip(low.iter().zip(&high))
-            .map(|(a, (l, h))| a.clamp(*l, *h))
-            .collect();
-        let step = env.step(&action)?;
-        ret += step.reward;
-        obs = step.obs;
-        if step.terminated {
-            return Ok((ret, true));
-        }
-        if step.truncated {
-            break;
-        }
-    }
-    Ok((ret, false))
+) -> Result<(f64, bool), CollectError> {
+    let env = envs::make(spec).map_err(|source| CollectError::Env {
+        spec: spec.to_string(),
+        source,
+    })?;
+    let max_steps = env.max_episode_steps().max(1);
+    drop(env);
+    let start = Start {
+        env_seed: first.wrapping_add((k % n) as u64),
+        unseeded_resets: k / n,
+    };
+    let ep = run_episode(spec, policy, first, k as u64, start, max_steps)?;
+    Ok((ep.rewards.iter().sum(), ep.terminals.last() == Some(&true)))
 }
 
 #[cfg(test)]
@@ -166,7 +150,8 @@ mod tests {
     use super::*;
     use crate::algo::rollout::{rollout, Episode};
     use envs::VecEnv;
-    use rand::RngCore;
+    use rand::{RngCore, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// A deterministic controller of InvertedPendulum that keeps the pole up for a while,
     /// longer from some start states than from others.

@@ -52,20 +52,32 @@ pub enum CollectError {
 }
 
 /// One finished (or cut) episode.
-struct Episode {
-    states: Vec<f64>,
-    actions: Vec<f64>,
-    rewards: Vec<f64>,
-    next_states: Vec<f64>,
-    terminals: Vec<bool>,
-    complete: bool,
+pub(crate) struct Episode {
+    pub(crate) states: Vec<f64>,
+    pub(crate) actions: Vec<f64>,
+    pub(crate) rewards: Vec<f64>,
+    pub(crate) next_states: Vec<f64>,
+    pub(crate) terminals: Vec<bool>,
+    pub(crate) complete: bool,
 }
 
-fn run_episode(
+/// Where an episode starts: the environment is reset with `env_seed`, then `unseeded_resets`
+/// more times without a seed (continuing its generator, as a vectorised copy resets itself
+/// after each of its episodes).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Start {
+    pub(crate) env_seed: u64,
+    pub(crate) unseeded_resets: usize,
+}
+
+/// Plays episode `k` of `policy` in `spec` from `start`, for at most `max_steps` steps; a
+/// stochastic policy draws from the generator `seed`, stream `k`.
+pub(crate) fn run_episode(
     spec: &str,
     policy: &dyn Policy,
     seed: u64,
     k: u64,
+    start: Start,
     max_steps: usize,
 ) -> Result<Episode, CollectError> {
     let env_err = |source| CollectError::Env {
@@ -75,7 +87,10 @@ fn run_episode(
     let mut env = envs::make(spec).map_err(env_err)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(k);
-    let mut obs = env.reset(Some(seed.wrapping_add(k)));
+    let mut obs = env.reset(Some(start.env_seed));
+    for _ in 0..start.unseeded_resets {
+        obs = env.reset(None);
+    }
     let mut ep = Episode {
         states: Vec::new(),
         actions: Vec::new(),
@@ -145,7 +160,11 @@ pub fn collect(
         let eps: Vec<Episode> = (next_k..next_k + n)
             .into_par_iter()
             .map(|k| {
-                let ep = run_episode(spec, policy, seed, k, episode_len)?;
+                let start = Start {
+                    env_seed: seed.wrapping_add(k),
+                    unseeded_resets: 0,
+                };
+                let ep = run_episode(spec, policy, seed, k, start, episode_len)?;
                 progress(ep.rewards.len());
                 Ok(ep)
             })

@@ -1,7 +1,7 @@
 //! Trajectory datasets: the [`Dataset`] type, its .npz layouts, validation, and collection of
 //! new trajectories by running a policy in an environment.
 
-mod collect;
+pub(crate) mod collect;
 mod dataset;
 mod error;
 mod layout;
