@@ -1019,6 +1019,19 @@ mod tests {
             if free_targets {
                 overrides.push("pi.target_bounds=\"free\"".into());
             }
+            // pi as two networks at half the passes each, on the tasks measured to gain.
+            let two_networks = ["Ant-v5", "HalfCheetah-v5"].contains(&task.as_str());
+            if task == "Ant-v5" {
+                overrides.extend(["pi.members=2".into(), "pi.repeat=5".into()]);
+            }
+            if task == "HalfCheetah-v5" {
+                overrides.extend([
+                    "pi.members=2".into(),
+                    "pi.repeat=20".into(),
+                    "recovery.launch_steps=50".into(),
+                    "recovery.launch_share=0.3".into(),
+                ]);
+            }
             let mut expected = Config::resolve("recovery", &task, None, &overrides).unwrap();
             expected.preset = "refine".into();
             let got = Config::resolve("refine", &task, None, &[]).unwrap();
@@ -1034,6 +1047,12 @@ mod tests {
                 free_targets,
                 "{task}: unclipped exploration targets only where measured to help"
             );
+            assert_eq!(got.pi.members == 2, two_networks, "{task}");
+            // The compute of pi is the one network's: half its passes for each of the two.
+            let one = Config::resolve("recovery", &task, None, &[]).unwrap();
+            if two_networks {
+                assert_eq!(2 * got.pi.repeat, one.pi.repeat, "{task}");
+            }
         }
     }
 
