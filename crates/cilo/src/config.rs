@@ -1021,13 +1021,12 @@ mod tests {
             }
             // pi as two networks at half the passes each, on the tasks measured to gain.
             let two_networks = ["Ant-v5", "HalfCheetah-v5"].contains(&task.as_str());
-            if task == "Ant-v5" {
-                overrides.extend(["pi.members=2".into(), "pi.repeat=5".into()]);
+            if two_networks {
+                let repeat = if task == "Ant-v5" { 5 } else { 20 };
+                overrides.extend(["pi.members=2".into(), format!("pi.repeat={repeat}")]);
             }
             if task == "HalfCheetah-v5" {
                 overrides.extend([
-                    "pi.members=2".into(),
-                    "pi.repeat=20".into(),
                     "recovery.launch_steps=50".into(),
                     "recovery.launch_share=0.3".into(),
                 ]);
@@ -1049,8 +1048,8 @@ mod tests {
             );
             assert_eq!(got.pi.members == 2, two_networks, "{task}");
             // The compute of pi is the one network's: half its passes for each of the two.
-            let one = Config::resolve("recovery", &task, None, &[]).unwrap();
             if two_networks {
+                let one = Config::resolve("recovery", &task, None, &[]).unwrap();
                 assert_eq!(2 * got.pi.repeat, one.pi.repeat, "{task}");
             }
         }

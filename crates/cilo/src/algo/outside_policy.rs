@@ -131,17 +131,12 @@ fn play_copy_episode(
     n: usize,
     k: usize,
 ) -> Result<(f64, bool), CollectError> {
-    let env = envs::make(spec).map_err(|source| CollectError::Env {
-        spec: spec.to_string(),
-        source,
-    })?;
-    let max_steps = env.max_episode_steps().max(1);
-    drop(env);
     let start = Start {
         env_seed: first.wrapping_add((k % n) as u64),
         unseeded_resets: k / n,
     };
-    let ep = run_episode(spec, policy, first, k as u64, start, max_steps)?;
+    // The whole episode: run_episode stops at the environment's time limit.
+    let ep = run_episode(spec, policy, first, k as u64, start, usize::MAX)?;
     Ok((ep.rewards.iter().sum(), ep.terminals.last() == Some(&true)))
 }
 

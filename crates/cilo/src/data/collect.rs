@@ -70,8 +70,9 @@ pub(crate) struct Start {
     pub(crate) unseeded_resets: usize,
 }
 
-/// Plays episode `k` of `policy` in `spec` from `start`, for at most `max_steps` steps; a
-/// stochastic policy draws from the generator `seed`, stream `k`.
+/// Plays episode `k` of `policy` in `spec` from `start`, for at most `max_steps` steps and
+/// never past the environment's time limit; a stochastic policy draws from the generator
+/// `seed`, stream `k`.
 pub(crate) fn run_episode(
     spec: &str,
     policy: &dyn Policy,
@@ -99,7 +100,7 @@ pub(crate) fn run_episode(
         terminals: Vec::new(),
         complete: false,
     };
-    for t in 0..max_steps {
+    for t in 0..max_steps.min(env.max_episode_steps().max(1)) {
         let action = policy.act(&obs, t, &mut rng);
         let step = env.step(&action).map_err(env_err)?;
         ep.states.extend_from_slice(&obs);
