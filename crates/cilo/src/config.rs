@@ -5,6 +5,13 @@
 //! is merged over the defaults key by key. A preset may instead `extends = "other"`: it starts from
 //! the other preset's settings for the task and merges its own tables over them. The resolved
 //! [`Config`] is what a run directory records.
+//!
+//! Settings that suit one method only go in a `methods.METHOD` table, in `[defaults]`, in a task's
+//! table (`[tasks."HalfCheetah-v5".methods.bc]`) or in a file: they are merged over the others'
+//! settings for a run of that method alone. A file's settings, its own `methods` tables and the
+//! overrides still come after the preset's, so the order is: preset, the preset's entry for the
+//! method, file, the file's entry for the method, overrides. The method is the last one named by
+//! the overrides, the file or the preset (`cilo` if none).
 
 use std::path::Path;
 
@@ -74,6 +81,28 @@ pub enum Method {
     CiloNoD,
     /// CILO without exploration: the policy's targets are M's labels themselves.
     CiloGreedy,
+}
+
+impl Method {
+    /// Every method.
+    pub const ALL: [Method; 5] = [
+        Method::Cilo,
+        Method::Bc,
+        Method::Bco,
+        Method::CiloNoD,
+        Method::CiloGreedy,
+    ];
+
+    /// The method's name, as a configuration's `method` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Cilo => "cilo",
+            Method::Bc => "bc",
+            Method::Bco => "bco",
+            Method::CiloNoD => "cilo-no-d",
+            Method::CiloGreedy => "cilo-greedy",
+        }
+    }
 }
 
 /// Regression loss of M and pi.
@@ -491,33 +520,7 @@ impl Config {
         file: Option<&Path>,
         overrides: &[String],
     ) -> Result<Config, ConfigError> {
-        let mut table = preset_table(PRESETS, preset, task, 0)?;
-        table
-            .entry("env")
-            .or_insert_with(|| Value::String(task.to_string()));
-        table.insert("preset".into(), Value::String(preset.to_string()));
-        table.insert("task".into(), Value::String(task.to_string()));
-        table
-            .entry("method")
-            .or_insert_with(|| Value::String("cilo".into()));
-        table.entry("seed").or_insert(Value::Integer(0));
-        if let Some(path) = file {
-            let name = path.display().to_string();
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-                path: name.clone(),
-                source,
-            })?;
-            merge(&mut table, parse_table(&text, &name)?);
-        }
-        for item in overrides {
-            apply_override(&mut table, item)?;
-        }
-        let config = from_table(
-            table,
-            &format!("configuration for {task} (preset '{preset}')"),
-        )?;
-        config.validate()?;
-        Ok(config)
+        resolve_in(PRESETS, preset, task, file, overrides)
     }
 
     /// Reads a resolved configuration, as a run directory's `config.toml` holds it.
@@ -710,6 +713,138 @@ impl Config {
             return fail("pi.grad_clamp must be >= 0 and pi.loss_scale > 0".into());
         }
         Ok(())
+    }
+}
+
+/// [`Config::resolve`] over the presets `presets`.
+fn resolve_in(
+    presets: &[(&str, &str)],
+    preset: &str,
+    task: &str,
+    file: Option<&Path>,
+    overrides: &[String],
+) -> Result<Config, ConfigError> {
+    let preset_source = format!("preset '{preset}'");
+    let mut table = preset_table(presets, preset, task, 0)?;
+    table
+        .entry("env")
+        .or_insert_with(|| Value::String(task.to_string()));
+    table.insert("preset".into(), Value::String(preset.to_string()));
+    table.insert("task".into(), Value::String(task.to_string()));
+    table.entry("seed").or_insert(Value::Integer(0));
+    let mut preset_methods = take_methods(&mut table, &preset_source)?;
+    let file = match file {
+        Some(path) => {
+            let name = path.display().to_string();
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: name.clone(),
+                source,
+            })?;
+            let mut own = parse_table(&text, &name)?;
+            let methods = take_methods(&mut own, &name)?;
+            Some((own, methods))
+        }
+        None => None,
+    };
+    let method = method_named(&table, file.as_ref().map(|(own, _)| own), overrides)?;
+    table.insert("method".into(), Value::String(method.clone()));
+    if let Some(Value::Table(entry)) = preset_methods.remove(&method) {
+        merge(&mut table, entry);
+    }
+    if let Some((own, mut methods)) = file {
+        merge(&mut table, own);
+        if let Some(Value::Table(entry)) = methods.remove(&method) {
+            merge(&mut table, entry);
+        }
+    }
+    for item in overrides {
+        apply_override(&mut table, item)?;
+    }
+    if table.contains_key("methods") {
+        return Err(ConfigError::Invalid {
+            source_name: "overrides".into(),
+            message: "methods: a method's own settings belong in a preset or a file; \
+                      to change one run's, override the setting itself (e.g. pi.repeat=40)"
+                .into(),
+        });
+    }
+    let config = from_table(
+        table,
+        &format!("configuration for {task} (preset '{preset}')"),
+    )?;
+    config.validate()?;
+    Ok(config)
+}
+
+/// Takes `table`'s `methods` table out of it (empty if it has none), checking that each of its
+/// keys names a method and holds a table of settings other than the method itself.
+fn take_methods(table: &mut Table, source: &str) -> Result<Table, ConfigError> {
+    let invalid = |message: String| ConfigError::Invalid {
+        source_name: source.to_string(),
+        message,
+    };
+    let methods = match table.remove("methods") {
+        None => return Ok(Table::new()),
+        Some(Value::Table(t)) => t,
+        Some(other) => {
+            return Err(invalid(format!(
+                "methods: expected a table of methods (e.g. [methods.bc]), found {}",
+                other.type_str()
+            )))
+        }
+    };
+    for (name, entry) in &methods {
+        if !Method::ALL.iter().any(|m| m.name() == name) {
+            return Err(invalid(format!(
+                "methods.{name}: unknown method; expected one of {}",
+                Method::ALL.map(Method::name).join(", ")
+            )));
+        }
+        match entry {
+            Value::Table(t) if t.contains_key("method") || t.contains_key("methods") => {
+                return Err(invalid(format!(
+                    "methods.{name}: holds settings for {name} runs, not `method` or `methods`"
+                )))
+            }
+            Value::Table(_) => {}
+            other => {
+                return Err(invalid(format!(
+                    "methods.{name}: expected a table of settings, found {}",
+                    other.type_str()
+                )))
+            }
+        }
+    }
+    Ok(methods)
+}
+
+/// The method a run is of: the last one the overrides name, else the file's, else the preset's,
+/// else `cilo`.
+fn method_named(
+    preset: &Table,
+    file: Option<&Table>,
+    overrides: &[String],
+) -> Result<String, ConfigError> {
+    let mut probe = Table::new();
+    if let Some(m) = preset.get("method") {
+        probe.insert("method".into(), m.clone());
+    }
+    if let Some(m) = file.and_then(|f| f.get("method")) {
+        probe.insert("method".into(), m.clone());
+    }
+    for item in overrides {
+        if item
+            .split_once('=')
+            .is_some_and(|(key, _)| key.trim() == "method")
+        {
+            apply_override(&mut probe, item)?;
+        }
+    }
+    match probe.remove("method") {
+        None => Ok("cilo".into()),
+        Some(Value::String(m)) => Ok(m),
+        // Not a name: left for the typed check to report with the rest.
+        Some(other) => Ok(other.to_string()),
     }
 }
 
@@ -1052,6 +1187,102 @@ mod tests {
                 let one = Config::resolve("recovery", &task, None, &[]).unwrap();
                 assert_eq!(2 * got.pi.repeat, one.pi.repeat, "{task}");
             }
+            // BC's own entry: on HalfCheetah one network at the recovery entry's passes; every
+            // other task's BC runs have CILO's settings.
+            let bc = |p: &str, extra: &[&str]| {
+                let mut o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+                o.push("method=bc".into());
+                Config::resolve(p, &task, None, &o).unwrap()
+            };
+            let mut expected_bc = got.clone();
+            expected_bc.method = Method::Bc;
+            if task == "HalfCheetah-v5" {
+                let one = Config::resolve("recovery", &task, None, &[]).unwrap();
+                (expected_bc.pi.members, expected_bc.pi.repeat) = (1, one.pi.repeat);
+            }
+            assert_eq!(bc("refine", &[]), expected_bc, "{task}");
+            assert_eq!(
+                Config::resolve("refine", &task, None, &["method=bco".into()])
+                    .unwrap()
+                    .pi,
+                got.pi,
+                "{task}: BCO has CILO's settings"
+            );
+        }
+    }
+
+    #[test]
+    fn a_method_entry_applies_to_its_method_in_its_place_in_the_order() {
+        let hc = "HalfCheetah-v5";
+        let pi = |file: Option<&Path>, o: &[&str]| {
+            let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+            let c = Config::resolve("refine", hc, file, &o).unwrap();
+            (c.pi.members, c.pi.repeat)
+        };
+        // The preset's entry for BC, and not for the others.
+        assert_eq!(pi(None, &["method=bc"]), (1, 40));
+        assert_eq!(pi(None, &["method=cilo"]), (2, 20));
+        assert_eq!(pi(None, &[]), (2, 20));
+        // The last `method` named decides.
+        assert_eq!(pi(None, &["method=bc", "method=cilo"]), (2, 20));
+        // Overrides come after the method's entry.
+        assert_eq!(pi(None, &["method=bc", "pi.repeat=30"]), (1, 30));
+        // A file comes after the preset's entry, its own entry after the file.
+        let dir = std::env::temp_dir().join(format!("cilo-config-methods-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("run.toml");
+        std::fs::write(
+            &file,
+            "method = \"bc\"\n[pi]\nrepeat = 8\n[methods.bco.pi]\nrepeat = 6\n",
+        )
+        .unwrap();
+        assert_eq!(pi(Some(&file), &[]), (1, 8));
+        assert_eq!(pi(Some(&file), &["method=bco"]), (2, 6));
+        assert_eq!(pi(Some(&file), &["method=bco", "pi.repeat=5"]), (2, 5));
+        std::fs::write(&file, "[methods.bcx]\nseed = 1\n").unwrap();
+        let e = Config::resolve("refine", hc, Some(&file), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("run.toml: methods.bcx: unknown method; expected one of cilo, bc"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+
+        // Bad entries in a preset name the preset, the key and what was expected.
+        let presets: &[(&str, &str)] = &[
+            ("ok", "[defaults]\niterations = 5\n[defaults.methods.bc]\niterations = 7\n[tasks.a]\n[tasks.b.methods.bc]\niterations = 9\n"),
+            ("scalar", "[defaults]\nmethods = 3\n[tasks.a]\n"),
+            ("entry", "[defaults.methods]\nbc = 3\n[tasks.a]\n"),
+            ("self", "[defaults.methods.bc]\nmethod = \"bco\"\n[tasks.a]\n"),
+        ];
+        let table = |p: &str, t: &str, method: &str| {
+            let mut table = preset_table(presets, p, t, 0).unwrap();
+            let mut methods = take_methods(&mut table, p)?;
+            if let Some(Value::Table(e)) = methods.remove(method) {
+                merge(&mut table, e);
+            }
+            Ok::<_, ConfigError>(table["iterations"].as_integer())
+        };
+        assert_eq!(table("ok", "a", "cilo").unwrap(), Some(5));
+        assert_eq!(table("ok", "a", "bc").unwrap(), Some(7));
+        assert_eq!(table("ok", "b", "bc").unwrap(), Some(9));
+        let err = |p: &str| {
+            let mut t = preset_table(presets, p, "a", 0).unwrap();
+            take_methods(&mut t, p).unwrap_err().to_string()
+        };
+        assert!(err("scalar").contains("methods: expected a table of methods"));
+        assert!(err("entry").contains("methods.bc: expected a table of settings, found integer"));
+        assert!(err("self").contains("methods.bc: holds settings for bc runs"));
+        // An override cannot make a method entry: it names the setting itself.
+        let e = Config::resolve("refine", hc, None, &["methods.bc.pi.repeat=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("override the setting itself"), "{e}");
+        // The names a method entry is checked against are those `method` accepts.
+        for m in Method::ALL {
+            let back = Method::deserialize(Value::String(m.name().into())).unwrap();
+            assert_eq!(back, m);
         }
     }
 

@@ -780,20 +780,49 @@ fn run_dir(out: &Path, task: &str, method: &str, seed: u64) -> PathBuf {
         .join(format!("seed{seed}"))
 }
 
-/// The machines that trained the table's runs, as `machine.json` describes them, each once
-/// (`unknown` for a run from before that file).
-fn machines(tabled: &[&RunPlan]) -> Vec<String> {
-    let mut seen: Vec<String> = Vec::new();
-    for RunPlan { dir, .. } in tabled {
+/// The machines and the builds that trained the table's runs, as `machine.json` describes
+/// them, each once with the runs it trained (`unknown` for a run from before that file, or
+/// from before builds were recorded).
+fn machines_and_builds(tabled: &[&RunPlan]) -> (Vec<String>, Vec<(String, Vec<String>)>) {
+    let mut machines: Vec<String> = Vec::new();
+    let mut builds: Vec<(String, Vec<String>)> = Vec::new();
+    for RunPlan { dir, label, .. } in tabled {
         let machine = std::fs::read_to_string(dir.join(files::MACHINE))
             .ok()
-            .and_then(|text| serde_json::from_str::<Machine>(&text).ok())
-            .map_or_else(|| "unknown".to_string(), |m| m.describe());
-        if !seen.contains(&machine) {
-            seen.push(machine);
+            .and_then(|text| serde_json::from_str::<Machine>(&text).ok());
+        let described = machine
+            .as_ref()
+            .map_or_else(|| "unknown".to_string(), Machine::describe);
+        if !machines.contains(&described) {
+            machines.push(described);
+        }
+        let build = machine
+            .as_ref()
+            .map_or("unknown build", Machine::build_label)
+            .to_string();
+        match builds.iter_mut().find(|(b, _)| *b == build) {
+            Some((_, runs)) => runs.push(label.clone()),
+            None => builds.push((build, vec![label.clone()])),
         }
     }
-    seen
+    (machines, builds)
+}
+
+/// The sentence on the builds that trained the table's runs: the build, or each build with
+/// the runs it trained.
+fn builds_sentence(builds: &[(String, Vec<String>)]) -> String {
+    match builds {
+        [] => String::new(),
+        [(build, _)] => format!("Built from: {build}.\n\n"),
+        _ => format!(
+            "Built from several builds, which may round differently (a change in the code can change the arithmetic), so their rows are not what one build would give: {}.\n\n",
+            builds
+                .iter()
+                .map(|(b, runs)| format!("{b} ({})", runs.join(", ")))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    }
 }
 
 /// The tabled runs whose settings were changed on resume, as `TASK METHOD seed N (from
@@ -883,10 +912,12 @@ fn write_results(
             others.join(", ")
         ));
     }
+    let (machines, builds) = machines_and_builds(tabled);
     md.push_str(&format!(
-        "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features (each run's `machine.json`).\n\n",
-        machines(tabled).join("; ")
+        "Trained on: {}. The same seed repeats a run bit for bit on a CPU with the same SIMD features, by the same build (each run's `machine.json`).\n\n",
+        machines.join("; ")
     ));
+    md.push_str(&builds_sentence(&builds));
     md.push_str(
         "Peak memory: the largest peak resident memory that a row's seeds record in their `metrics.csv` (`peak_mb`), that of the process that trained them; where it trained several runs at once (`runs_in_process`), theirs together.\n\nEvery +- is the standard deviation over seeds with divisor n (numpy's default; over 3 seeds the sample standard deviation, divisor n - 1, is 1.22 times larger).\n\n",
     );

@@ -440,6 +440,30 @@ fn a_scoped_iteration_count_is_the_runs_and_the_tables() {
     // ... and names the machine that trained the runs.
     let machine = cilo::run::machine::Machine::this().describe();
     assert!(md.contains(&format!("Trained on: {machine}.")), "{md}");
+    // ... and the build.
+    let build = cilo::run::machine::BUILD;
+    assert!(md.contains(&format!("Built from: {build}.\n")), "{md}");
+    assert!(build.starts_with(env!("CARGO_PKG_VERSION")), "{build}");
+
+    // Seeds of two builds: the table says which run came from which.
+    p.seeds = 0..2;
+    reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
+    let seed1 = out.join(format!("runs/{DEMO_ENV}/bc/seed1/machine.json"));
+    let mut older: cilo::run::machine::Machine =
+        serde_json::from_str(&std::fs::read_to_string(&seed1).unwrap()).unwrap();
+    older.build = None;
+    std::fs::write(&seed1, serde_json::to_string(&older).unwrap()).unwrap();
+    p.table_only = true;
+    reproduce(&p, &out, |_| {}, |_, _| {}).unwrap();
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains(&format!(
+            "Built from several builds, which may round differently (a change in the code can change the arithmetic), so their rows are not what one build would give: {build} ({DEMO_ENV} bc seed 0); unknown build ({DEMO_ENV} bc seed 1)."
+        )),
+        "{md}"
+    );
+    p.seeds = 0..1;
+    p.table_only = false;
 
     // Nothing is created for a plan with a scope that names no task of it.
     let other = tmp.path().join("other");

@@ -831,6 +831,26 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     );
     assert_eq!(read(), Machine::this());
 
+    // Trained by another build (or by one from before builds were recorded): logged too.
+    std::fs::remove_file(&log).unwrap();
+    let mut older = Machine::this();
+    older.build = None;
+    write(&older);
+    let t = Trainer::resume(&dir, 1).unwrap();
+    let change = t
+        .machine_change
+        .clone()
+        .expect("another build must be reported");
+    drop(t);
+    assert!(
+        change.starts_with("build = unknown build -> ")
+            && change.contains(cilo::run::machine::BUILD),
+        "{change}"
+    );
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), 1);
+    std::fs::write(&log, &text).unwrap();
+    assert_eq!(read(), Machine::this());
+
     // A machine.json that is not one is refused, naming the file.
     std::fs::write(&file, "{\"cpu\": 3}").unwrap();
     let e = Trainer::resume(&dir, 1).err().expect("refused").to_string();

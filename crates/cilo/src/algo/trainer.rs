@@ -626,8 +626,8 @@ fn write_machine(dir: &Path, machine: &Machine) -> Result<(), TrainError> {
 }
 
 /// Compares this machine with the one in `dir`'s `machine.json` (a run from before that file
-/// gets one). If their kernels differ, logs it in `config-changes.log` as from iteration
-/// `done` on, records this machine, and returns the change.
+/// gets one). If their kernels or builds differ, logs it in `config-changes.log` as from
+/// iteration `done` on, records this machine, and returns the change.
 fn note_machine(dir: &Path, done: usize) -> Result<Option<String>, TrainError> {
     let path = dir.join(files::MACHINE);
     let now = Machine::this();
@@ -644,17 +644,27 @@ fn note_machine(dir: &Path, done: usize) -> Result<Option<String>, TrainError> {
         }
         Err(e) => return Err(TrainError::file(&path, e)),
     };
-    if before.same_kernels(&now) {
+    let mut changes = Vec::new();
+    if !before.same_kernels(&now) {
+        changes.push(format!(
+            "machine = {} -> {}: its kernels round differently, so from here on the run can differ from one trained on the first machine",
+            before.describe(),
+            now.describe()
+        ));
+    }
+    if before.build != now.build {
+        changes.push(format!(
+            "build = {} -> {}: the code may round differently, so from here on the run can differ from one trained by the first build",
+            before.build_label(),
+            now.build_label()
+        ));
+    }
+    if changes.is_empty() {
         return Ok(None);
     }
-    let change = format!(
-        "machine = {} -> {}: its kernels round differently, so from here on the run can differ from one trained on the first machine",
-        before.describe(),
-        now.describe()
-    );
-    log_changes(dir, done, std::slice::from_ref(&change))?;
+    log_changes(dir, done, &changes)?;
     write_machine(dir, &now)?;
-    Ok(Some(change))
+    Ok(Some(changes.join("; ")))
 }
 
 /// Appends `changes` to `dir`'s `config-changes.log`, each as `from iteration {done}: ...`.

@@ -4,8 +4,10 @@
 //! time from the CPU's features: AVX-512, AVX2 with FMA, or portable code. Kernels of different
 //! widths add in different orders, so the same seed gives the same run bit for bit only on CPUs
 //! with the same features; on others the runs agree to rounding at first and then drift apart,
-//! as any chaotic training does. A run records its machine in `machine.json`, and a run resumed
-//! on a machine whose kernels differ says so in `config-changes.log`.
+//! as any chaotic training does. A change in the code can change the rounding too (a layer whose
+//! weights move into a file, a product taken in another order), so the record names the build
+//! as well. A run records both in `machine.json`, and a run resumed on a machine whose kernels
+//! differ, or by another build, says so in `config-changes.log`.
 
 use serde::{Deserialize, Serialize};
 
@@ -24,7 +26,15 @@ pub struct Machine {
     /// Whether `CILO_NN_NO_AVX512` made the networks' matrix products skip AVX-512.
     #[serde(default)]
     pub nn_avx512_disabled: bool,
+    /// The build that trained the run: the package version and the git commit of its sources
+    /// (`0.1.0 5720ebd1c0de`, `+dirty` with uncommitted changes, `unknown commit` outside a
+    /// checkout). Absent in runs from before it was recorded (2026-12-24).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<String>,
 }
+
+/// This build, as [`Machine::build`] records it.
+pub const BUILD: &str = env!("CILO_BUILD");
 
 impl Machine {
     /// This machine.
@@ -34,7 +44,13 @@ impl Machine {
             arch: std::env::consts::ARCH.to_string(),
             simd: simd_features(),
             nn_avx512_disabled: std::env::var_os("CILO_NN_NO_AVX512").is_some(),
+            build: Some(BUILD.to_string()),
         }
+    }
+
+    /// The build, or `unknown build` for a run from before builds were recorded.
+    pub fn build_label(&self) -> &str {
+        self.build.as_deref().unwrap_or("unknown build")
     }
 
     /// Whether the kernels choose the same code on `other`, so that a run computes the same
