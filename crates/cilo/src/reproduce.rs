@@ -901,7 +901,7 @@ fn write_results(
     let amended = amended_runs(tabled);
     if !amended.is_empty() {
         md.push_str(&format!(
-            "Changed when a run was resumed (settings or machine, from each run's `config-changes.log`), so these runs are not what a fresh directory would give: {}.\n\n",
+            "Changed when a run was resumed (settings, machine or build, from each run's `config-changes.log`), so these runs are not what a fresh directory would give: {}.\n\n",
             amended.join("; ")
         ));
     }
