@@ -10,17 +10,22 @@ use std::env;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// The sources, relative to this crate, whose changes make a build `+dirty`: edits elsewhere
+/// (docs, scripts) change nothing a run computes, nor make cargo run this script again.
+const SOURCES: [&str; 6] = [
+    "src",
+    "presets",
+    "../pathsig/src",
+    "../envs/src",
+    "../cli/src",
+    "../../Cargo.lock",
+];
+
 fn main() {
     let manifest = PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR"));
     println!("cargo::rerun-if-changed=build.rs");
-    // Whatever the library compiles from, so that an edit updates `+dirty`.
-    for dir in [
-        "src",
-        "presets",
-        "../pathsig/src",
-        "../envs/src",
-        "../cli/src",
-    ] {
+    // Whatever the binaries compile from, so that an edit there updates `+dirty`.
+    for dir in SOURCES {
         println!("cargo::rerun-if-changed={}", manifest.join(dir).display());
     }
     let version = env::var("CARGO_PKG_VERSION").unwrap_or_default();
@@ -31,8 +36,8 @@ fn main() {
     println!("cargo::rustc-env=CILO_BUILD={build}");
 }
 
-/// The commit checked out at `dir` (12 hex digits), with `+dirty` if tracked files differ from
-/// it; watches the files a new commit changes.
+/// The commit checked out at `dir` (12 hex digits), with `+dirty` if tracked files of
+/// [`SOURCES`] differ from it; watches the files a new commit changes.
 fn commit(dir: &Path) -> Option<String> {
     let git_dir = git(dir, &["rev-parse", "--absolute-git-dir"])?;
     let git_dir = PathBuf::from(git_dir);
@@ -45,7 +50,9 @@ fn commit(dir: &Path) -> Option<String> {
         println!("cargo::rerun-if-changed={}", path.display());
     }
     let commit = git(dir, &["rev-parse", "--short=12", "HEAD"])?;
-    let clean = git(dir, &["status", "--porcelain", "--untracked-files=no"])?.is_empty();
+    let mut status = vec!["status", "--porcelain", "--untracked-files=no", "--"];
+    status.extend(SOURCES);
+    let clean = git(dir, &status)?.is_empty();
     Some(if clean {
         commit
     } else {

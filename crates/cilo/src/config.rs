@@ -746,14 +746,25 @@ fn resolve_in(
         }
         None => None,
     };
-    let method = method_named(&table, file.as_ref().map(|(own, _)| own), overrides)?;
-    table.insert("method".into(), Value::String(method.clone()));
-    if let Some(Value::Table(entry)) = preset_methods.remove(&method) {
+    // The method: the one the preset, the file and the overrides resolve to (`cilo` if none).
+    let mut probe = table.clone();
+    if let Some((own, _)) = &file {
+        merge(&mut probe, own.clone());
+    }
+    for item in overrides {
+        apply_override(&mut probe, item)?;
+    }
+    let method = probe
+        .remove("method")
+        .unwrap_or_else(|| Value::String("cilo".into()));
+    let name = method.as_str().unwrap_or_default().to_string();
+    table.insert("method".into(), method);
+    if let Some(Value::Table(entry)) = preset_methods.remove(&name) {
         merge(&mut table, entry);
     }
     if let Some((own, mut methods)) = file {
         merge(&mut table, own);
-        if let Some(Value::Table(entry)) = methods.remove(&method) {
+        if let Some(Value::Table(entry)) = methods.remove(&name) {
             merge(&mut table, entry);
         }
     }
@@ -816,36 +827,6 @@ fn take_methods(table: &mut Table, source: &str) -> Result<Table, ConfigError> {
         }
     }
     Ok(methods)
-}
-
-/// The method a run is of: the last one the overrides name, else the file's, else the preset's,
-/// else `cilo`.
-fn method_named(
-    preset: &Table,
-    file: Option<&Table>,
-    overrides: &[String],
-) -> Result<String, ConfigError> {
-    let mut probe = Table::new();
-    if let Some(m) = preset.get("method") {
-        probe.insert("method".into(), m.clone());
-    }
-    if let Some(m) = file.and_then(|f| f.get("method")) {
-        probe.insert("method".into(), m.clone());
-    }
-    for item in overrides {
-        if item
-            .split_once('=')
-            .is_some_and(|(key, _)| key.trim() == "method")
-        {
-            apply_override(&mut probe, item)?;
-        }
-    }
-    match probe.remove("method") {
-        None => Ok("cilo".into()),
-        Some(Value::String(m)) => Ok(m),
-        // Not a name: left for the typed check to report with the rest.
-        Some(other) => Ok(other.to_string()),
-    }
 }
 
 /// The most presets an `extends` chain may pass through (a guard against cycles).
@@ -1189,18 +1170,17 @@ mod tests {
             }
             // BC's own entry: on HalfCheetah one network at the recovery entry's passes; every
             // other task's BC runs have CILO's settings.
-            let bc = |p: &str, extra: &[&str]| {
-                let mut o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
-                o.push("method=bc".into());
-                Config::resolve(p, &task, None, &o).unwrap()
-            };
             let mut expected_bc = got.clone();
             expected_bc.method = Method::Bc;
             if task == "HalfCheetah-v5" {
                 let one = Config::resolve("recovery", &task, None, &[]).unwrap();
                 (expected_bc.pi.members, expected_bc.pi.repeat) = (1, one.pi.repeat);
             }
-            assert_eq!(bc("refine", &[]), expected_bc, "{task}");
+            assert_eq!(
+                Config::resolve("refine", &task, None, &["method=bc".into()]).unwrap(),
+                expected_bc,
+                "{task}"
+            );
             assert_eq!(
                 Config::resolve("refine", &task, None, &["method=bco".into()])
                     .unwrap()

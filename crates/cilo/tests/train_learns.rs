@@ -792,6 +792,11 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     let log = dir.join("config-changes.log");
     assert_eq!(read(), Machine::this());
 
+    // Resumed on another machine or build: the change it reports.
+    let reported = |what: &str| {
+        let t = Trainer::resume(&dir, 1).unwrap();
+        t.machine_change.clone().expect(what)
+    };
     let resumes_silently = || {
         let t = Trainer::resume(&dir, 1).unwrap();
         assert_eq!(t.machine_change, None);
@@ -814,12 +819,7 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     other.cpu = "Elsewhere CPU".into();
     other.simd.push("avx10.2".into());
     write(&other);
-    let t = Trainer::resume(&dir, 1).unwrap();
-    let change = t
-        .machine_change
-        .clone()
-        .expect("other kernels must be reported");
-    drop(t);
+    let change = reported("other kernels must be reported");
     assert!(
         change.contains("Elsewhere CPU") && change.contains("avx10.2"),
         "{change}"
@@ -836,12 +836,7 @@ fn a_run_records_its_machine_and_a_resume_on_other_kernels_is_logged() {
     let mut older = Machine::this();
     older.build = None;
     write(&older);
-    let t = Trainer::resume(&dir, 1).unwrap();
-    let change = t
-        .machine_change
-        .clone()
-        .expect("another build must be reported");
-    drop(t);
+    let change = reported("another build must be reported");
     assert!(
         change.starts_with("build = unknown build -> ")
             && change.contains(cilo::run::machine::BUILD),
