@@ -451,6 +451,56 @@ pub struct RefineConfig {
     pub effort: f64,
 }
 
+/// An option beyond the paper: D judges pi's own noisy episodes, and pi also learns the actions
+/// it took in those D finds most expert-like (self-imitation with D as the judge, where the
+/// paper's D only chooses which episodes teach M). Every iteration but the first (D is untrained
+/// before it), before pi trains, pi plays `episodes` episodes with Gaussian noise on its actions;
+/// D, as the previous iteration left it, gives each the probability that it is the expert's; the
+/// `keep` share with the highest probability join pi's training data for this iteration, each
+/// state with the action taken there. Only methods with D read it (`cilo`, `cilo-greedy`). It
+/// reads no reward and no expert action; its steps count in `env_steps`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelfImitationConfig {
+    /// Noisy episodes per iteration; 0 (the default) turns it off.
+    #[serde(default)]
+    pub episodes: usize,
+    /// The share of them, those D scores highest, whose transitions pi learns (at least one).
+    #[serde(default = "default_self_imitation_keep")]
+    pub keep: f64,
+    /// Standard deviation of the noise on each action, as a fraction of the action box's
+    /// half-width; the action is then clipped to the box.
+    #[serde(default = "default_replay_noise")]
+    pub noise: f64,
+}
+
+impl Default for SelfImitationConfig {
+    fn default() -> Self {
+        SelfImitationConfig {
+            episodes: 0,
+            keep: default_self_imitation_keep(),
+            noise: default_replay_noise(),
+        }
+    }
+}
+
+impl SelfImitationConfig {
+    /// Whether it is off and at its defaults: then it is left out of `config.toml`, which reads
+    /// as it did before the option existed.
+    fn is_default(&self) -> bool {
+        *self == SelfImitationConfig::default()
+    }
+
+    /// How many of the noisy episodes pi learns from: the `keep` share, at least one.
+    pub fn kept(&self) -> usize {
+        ((self.keep * self.episodes as f64).round() as usize).clamp(1, self.episodes.max(1))
+    }
+}
+
+fn default_self_imitation_keep() -> f64 {
+    0.1
+}
+
 /// A fully resolved configuration of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -503,6 +553,10 @@ pub struct Config {
     /// M's labels refined through the simulator (off by default).
     #[serde(default)]
     pub refine: RefineConfig,
+    /// pi also learns from its own noisy episodes that D finds most expert-like (off by
+    /// default).
+    #[serde(default, skip_serializing_if = "SelfImitationConfig::is_default")]
+    pub self_imitation: SelfImitationConfig,
 }
 
 /// Whether a count is 0: such a setting is left out of `config.toml`, which then reads as it did
@@ -657,6 +711,7 @@ impl Config {
             ("pi.average", self.pi.average, 0.0, 0.999),
             ("expert_replay.noise", self.expert_replay.noise, 0.0, 10.0),
             ("recovery.noise", self.recovery.noise, 0.0, 10.0),
+            ("self_imitation.noise", self.self_imitation.noise, 0.0, 10.0),
             (
                 "recovery.launch_share",
                 self.recovery.launch_share,
@@ -695,6 +750,13 @@ impl Config {
                 "recovery.launch_share is {} but recovery.launch_steps is 0: say how many of \
                  each expert episode's first steps are its launch",
                 self.recovery.launch_share
+            ));
+        }
+        if !(self.self_imitation.keep > 0.0 && self.self_imitation.keep <= 1.0) {
+            return fail(format!(
+                "self_imitation.keep must be in (0, 1], the share of the noisy episodes pi \
+                 learns from, got {}",
+                self.self_imitation.keep
             ));
         }
         if !(self.refine.effort.is_finite() && self.refine.effort >= 0.0) {
@@ -1109,6 +1171,38 @@ mod tests {
                 "{task}"
             );
         }
+    }
+
+    #[test]
+    fn self_imitation_is_off_by_default_and_its_share_is_checked() {
+        let resolve = |o: &[&str]| {
+            let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+            Config::resolve("refine", "Hopper-v5", None, &o)
+        };
+        let c = resolve(&[]).unwrap();
+        assert_eq!(c.self_imitation, SelfImitationConfig::default());
+        assert_eq!(c.self_imitation.episodes, 0);
+        let c = resolve(&["self_imitation.episodes=50", "self_imitation.keep=0.1"]).unwrap();
+        assert_eq!(c.self_imitation.kept(), 5);
+        let c = resolve(&["self_imitation.episodes=3", "self_imitation.keep=0.01"]).unwrap();
+        assert_eq!(c.self_imitation.kept(), 1, "at least one");
+        for bad in ["0", "1.5", "nan", "-0.2"] {
+            let e = resolve(&[
+                "self_imitation.episodes=4",
+                &format!("self_imitation.keep={bad}"),
+            ])
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains("self_imitation.keep"), "{e}");
+        }
+        let e = resolve(&["self_imitation.noise=-1"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("self_imitation.noise"), "{e}");
+        let e = resolve(&["self_imitation.episode=4"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("episode"), "{e}");
     }
 
     #[test]

@@ -683,6 +683,70 @@ fn sigma_from_the_agent_s_transitions_waits_for_them_and_resumes_exactly() {
     assert!(!toml.contains("sigma_from"), "{toml}");
 }
 
+#[test]
+fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(4);
+    cfg.self_imitation.episodes = 4;
+    cfg.self_imitation.keep = 0.5;
+    cfg.self_imitation.noise = 0.3;
+    let dir = resumes_exactly(tmp.path(), cfg.clone(), &[]);
+    let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(toml.contains("[self_imitation]"), "{toml}");
+    // Two iterations each way. Iteration 0 judges nothing (D is untrained until its end), so
+    // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, whose steps
+    // count in env_steps, while M (trained before them) is the same.
+    let (expert, random) = data();
+    let two = |name: &str, cfg: Config| {
+        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
+        let mut rows = Vec::new();
+        t.run_for(2, |row| rows.push(row.clone())).unwrap();
+        rows
+    };
+    let with = two("with", cfg.clone());
+    let mut off = cfg.clone();
+    off.self_imitation = Default::default();
+    let without = two("without", off.clone());
+    let figures = |r: &cilo::run::metrics_log::IterationMetrics| {
+        [
+            r.m_val_error,
+            r.sigma,
+            r.pi_loss,
+            r.p_mean,
+            r.env_steps as f64,
+        ]
+    };
+    assert_eq!(figures(&with[0]), figures(&without[0]));
+    assert!(with[0].self_p_all.is_nan() && without[1].self_p_all.is_nan());
+    assert_eq!(with[1].m_val_error, without[1].m_val_error);
+    assert_ne!(with[1].pi_loss, without[1].pi_loss);
+    let (all, kept) = (with[1].self_p_all, with[1].self_p_kept);
+    assert!(all.is_finite() && kept.is_finite(), "{all} {kept}");
+    // InvertedPendulum's episodes last at least one step each.
+    let played = with[1].env_steps - without[1].env_steps;
+    assert!(played >= 4, "{played}");
+    // A method without D reads none of it: BCO trains the same with and without.
+    let (mut bco_with, mut bco_without) = (cfg, off);
+    bco_with.method = cilo::config::Method::Bco;
+    bco_without.method = cilo::config::Method::Bco;
+    let a = tmp.path().join("bco-with");
+    let b = tmp.path().join("bco-without");
+    let a_rows = train_rows(bco_with, &a, &expert, &random).1;
+    let b_rows = train_rows(bco_without, &b, &expert, &random).1;
+    assert_eq!(
+        a_rows.iter().map(figures).collect::<Vec<_>>(),
+        b_rows.iter().map(figures).collect::<Vec<_>>()
+    );
+    for file in ["pi.safetensors", "m.safetensors", "is.npz"] {
+        let x = std::fs::read(a.join("checkpoints/last").join(file)).unwrap();
+        let y = std::fs::read(b.join("checkpoints/last").join(file)).unwrap();
+        assert!(x == y, "{file} differs with self_imitation under bco");
+    }
+    // Off, it is left out of config.toml, which reads as before the option.
+    let toml = std::fs::read_to_string(tmp.path().join("without/config.toml")).unwrap();
+    assert!(!toml.contains("self_imitation"), "{toml}");
+}
+
 /// The metrics of iteration 0 of `cfg` trained in `dir` on the demo's data.
 fn first_row(dir: &Path, cfg: Config) -> cilo::run::metrics_log::IterationMetrics {
     let (expert, random) = data();

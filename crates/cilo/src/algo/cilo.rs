@@ -12,7 +12,9 @@
 //! With `expert_replay` (an option beyond the paper), every method but `bc` also grows I_s with
 //! M's labels replayed from the expert's states; with `recovery`, pi of every method but `bc`
 //! also learns M's way back to the expert's path from states a few noisy steps off it; with
-//! `refine`, M's labels are refined through the simulator before pi learns them.
+//! `refine`, M's labels are refined through the simulator before pi learns them; with
+//! `self_imitation`, pi of a method with D also learns from its own noisy episodes that D finds
+//! most expert-like.
 
 use std::time::Instant;
 
@@ -43,6 +45,8 @@ impl Trainer {
         let (seed, method) = (cfg.seed, cfg.method);
         let mut row = IterationMetrics {
             iteration: it,
+            self_p_all: f64::NAN,
+            self_p_kept: f64::NAN,
             ..Default::default()
         };
         if let Some(d) = self.nets.d.as_mut() {
@@ -146,10 +150,20 @@ impl Trainer {
             }
             _ => None,
         };
-        let (pi_states, pi_labels) = match &recovery {
-            Some((states, targets)) => (&states[..], &targets[..]),
-            None => (&self.expert.states[..], &labels[..]),
+        let (mut pi_states, mut pi_labels) = match recovery {
+            Some(states_and_targets) => states_and_targets,
+            None => (self.expert.states.clone(), labels.clone()),
         };
+
+        // An option beyond the paper: pi also learns the actions it took in those of its own
+        // noisy episodes that D, as the last iteration left it, finds most expert-like.
+        let mut own_steps = 0;
+        if let Some(own) = self.own_episodes(it)? {
+            pi_states.extend_from_slice(&own.states);
+            pi_labels.extend_from_slice(&own.actions);
+            (row.self_p_all, row.self_p_kept) = (own.p_all, own.p_kept);
+            own_steps = own.env_steps;
+        }
 
         // 3. Train pi on the labels, exploring with Normal(label, sigma) until the greedy tail.
         let greedy_from = ((1.0 - cfg.pi.greedy_fraction) * cfg.iterations as f64).ceil() as usize;
@@ -164,8 +178,8 @@ impl Trainer {
             pi.optimizer_mut().set_lr(pi_lr);
             losses.push(steps::train_policy(
                 pi,
-                pi_states,
-                pi_labels,
+                &pi_states,
+                &pi_labels,
                 sigma.as_deref().filter(|_| explores),
                 (&self.bounds.0, &self.bounds.1),
                 &self.norm,
@@ -208,6 +222,7 @@ impl Trainer {
         row.env_steps = self.progress.env_steps
             + recovery_steps
             + refine_steps
+            + own_steps
             + episodes.iter().map(|e| e.len as u64).sum::<u64>();
         row.secs_rollout = clock.elapsed().as_secs_f64();
         self.nets.release_acting_buffers();

@@ -9,6 +9,7 @@ pub mod expert_starts;
 pub mod labels;
 pub mod outside_policy;
 pub mod rollout;
+mod self_imitation;
 pub mod snapshots;
 pub mod state;
 pub mod state_distance;

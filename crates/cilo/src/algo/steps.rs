@@ -251,7 +251,7 @@ pub fn train_discriminator(
         rows.gather(chunk, &mut x, &mut unused, &mut classes);
         let logits = d.predict(&x)?;
         for ((l, &row), &class) in logits.chunks_exact(2).zip(chunk).zip(&classes) {
-            let p_expert = 1.0 / (1.0 + f64::from(l[0] - l[1]).exp());
+            let p_expert = expert_probability(l);
             if (p_expert > 0.5) == (class == 1) {
                 correct += 1;
             }
@@ -265,6 +265,42 @@ pub fn train_discriminator(
         accuracy: correct as f64 / (2 * n).max(1) as f64,
         expert_prob,
     })
+}
+
+/// D's probability that an episode is the expert's, from its two logits (agent, expert).
+fn expert_probability(logits: &[f32]) -> f64 {
+    1.0 / (1.0 + f64::from(logits[0] - logits[1]).exp())
+}
+
+/// D's probability that each episode is the expert's, without training D (eval mode: no
+/// dropout), in the row chunks D's training report uses.
+pub fn discriminator_scores(d: &mut Model<f32>, episodes: &[Episode]) -> Result<Vec<f64>, NnError> {
+    let mut probs = Vec::with_capacity(episodes.len());
+    let mut x = Vec::new();
+    for chunk in episodes.chunks(8) {
+        x.clear();
+        for e in chunk {
+            x.extend_from_slice(&e.signature);
+        }
+        probs.extend(d.predict(&x)?.chunks_exact(2).map(expert_probability));
+    }
+    Ok(probs)
+}
+
+/// The indices of the `k` highest scores, highest first (ties: the earlier index first; a NaN,
+/// a score D could not give, counts as the lowest).
+pub fn highest(scores: &[f64], k: usize) -> Vec<usize> {
+    let key = |i: usize| {
+        if scores[i].is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            scores[i]
+        }
+    };
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&i, &j| key(j).total_cmp(&key(i)).then(i.cmp(&j)));
+    order.truncate(k);
+    order
 }
 
 /// D's rows: the agent's signatures, then the picked expert signatures.
@@ -399,6 +435,18 @@ mod tests {
             t.push(&[i as f64], &[i as f64], &[i as f64 + 0.5]);
         }
         t
+    }
+
+    #[test]
+    fn the_highest_scores_come_first_and_ties_keep_their_order() {
+        assert_eq!(highest(&[0.2, 0.9, 0.5, 0.9, 0.1], 3), vec![1, 3, 2]);
+        assert_eq!(highest(&[0.3, 0.3], 5), vec![0, 1]);
+        assert!(highest(&[], 2).is_empty());
+        // A NaN is never preferred, however it would sort among numbers.
+        assert_eq!(
+            highest(&[f64::NAN, 0.1, -f64::NAN, 0.0], 4),
+            vec![1, 3, 0, 2]
+        );
     }
 
     #[test]

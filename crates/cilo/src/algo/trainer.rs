@@ -389,6 +389,8 @@ impl Trainer {
                     ("M/expert_label_error", row.m_expert_error),
                     ("M/label_replay_error", row.label_replay_error),
                     ("pi/loss", row.pi_loss),
+                    ("pi/self_imitation_p_all", row.self_p_all),
+                    ("pi/self_imitation_p_kept", row.self_p_kept),
                     ("D/accuracy", row.d_accuracy),
                     ("D/fooled", row.fooled as f64),
                     ("I_s/size", row.is_size as f64),

@@ -66,6 +66,11 @@ pub struct IterationMetrics {
     /// measure it. A diagnostic (its steps are not in `env_steps`); NaN for BC, for tasks whose
     /// observation cannot be set as a state, and for rows logged before cilo recorded it.
     pub label_replay_error: f64,
+    /// Mean P of the noisy episodes D judged for pi (`self_imitation`); NaN where it did not
+    /// run (off, no D, iteration 0) or for rows logged before cilo recorded it.
+    pub self_p_all: f64,
+    /// Mean P of those of them pi learned from, the ones D scored highest; NaN as above.
+    pub self_p_kept: f64,
 }
 
 const COLUMNS: &[&str] = &[
@@ -92,17 +97,20 @@ const COLUMNS: &[&str] = &[
     "peak_mb",
     "runs_in_process",
     "label_replay_error",
+    "self_p_all",
+    "self_p_kept",
 ];
 
 /// The headers of older logs, as the number of leading [`COLUMNS`] they hold: before the
-/// memory columns (20), and before `label_replay_error` (22). They are read (the missing
-/// figures as not recorded), and given the full header when a resumed run rewrites them.
-const OLDER_HEADERS: [usize; 2] = [20, 22];
+/// memory columns (20), before `label_replay_error` (22), and before the `self_imitation`
+/// columns (23). They are read (the missing figures as not recorded), and given the full header
+/// when a resumed run rewrites them.
+const OLDER_HEADERS: [usize; 3] = [20, 22, 23];
 
 impl IterationMetrics {
     fn to_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{},{},{},{}",
             self.iteration,
             self.m_train_loss,
             self.m_val_error,
@@ -125,7 +133,9 @@ impl IterationMetrics {
             self.secs_total,
             self.peak_mb,
             self.runs_in_process,
-            self.label_replay_error
+            self.label_replay_error,
+            self.self_p_all,
+            self.self_p_kept
         )
     }
 
@@ -165,6 +175,8 @@ impl IterationMetrics {
             peak_mb: x_or_nan(20)?,
             runs_in_process: n_or_0(21)?,
             label_replay_error: x_or_nan(22)?,
+            self_p_all: x_or_nan(23)?,
+            self_p_kept: x_or_nan(24)?,
         })
     }
 }
@@ -319,6 +331,7 @@ mod tests {
                 secs_total: 2.0,
                 peak_mb: 99.0,
                 runs_in_process: 1,
+                label_replay_error: 0.75,
                 ..Default::default()
             }
             .to_row();
@@ -328,7 +341,12 @@ mod tests {
             let rows = MetricsLog::read(&path).unwrap();
             assert_eq!(rows.len(), 1, "{columns} columns");
             assert_eq!((rows[0].p_mean, rows[0].secs_total), (0.5, 2.0));
-            assert!(rows[0].label_replay_error.is_nan());
+            assert!(rows[0].self_p_all.is_nan() && rows[0].self_p_kept.is_nan());
+            if columns < 23 {
+                assert!(rows[0].label_replay_error.is_nan());
+            } else {
+                assert_eq!(rows[0].label_replay_error, 0.75);
+            }
             if columns < 22 {
                 assert!(rows[0].peak_mb.is_nan());
                 assert_eq!(rows[0].runs_in_process, 0);
@@ -341,6 +359,8 @@ mod tests {
                 peak_mb: 123.4,
                 runs_in_process: 2,
                 label_replay_error: 0.25,
+                self_p_all: 0.5,
+                self_p_kept: 0.625,
                 ..Default::default()
             })
             .unwrap();
@@ -348,14 +368,16 @@ mod tests {
             assert_eq!(text.lines().next().unwrap(), COLUMNS.join(","));
             let rows = MetricsLog::read(&path).unwrap();
             assert_eq!(rows.len(), 2, "{columns} columns, resumed");
-            assert!(rows[0].label_replay_error.is_nan());
+            assert!(rows[0].self_p_all.is_nan());
             assert_eq!(
                 (
                     rows[1].peak_mb,
                     rows[1].runs_in_process,
-                    rows[1].label_replay_error
+                    rows[1].label_replay_error,
+                    rows[1].self_p_all,
+                    rows[1].self_p_kept
                 ),
-                (123.4, 2, 0.25)
+                (123.4, 2, 0.25, 0.5, 0.625)
             );
         }
     }
