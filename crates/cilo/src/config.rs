@@ -457,8 +457,9 @@ pub struct RefineConfig {
 /// before it), before pi trains, pi plays `episodes` episodes with Gaussian noise on its actions;
 /// D, as the previous iteration left it, gives each the probability that it is the expert's; the
 /// `keep` share with the highest probability join pi's training data for this iteration, each
-/// state with the action taken there. Only methods with D read it (`cilo`, `cilo-greedy`). It
-/// reads no reward and no expert action; its steps count in `env_steps`.
+/// state with the action taken there as its label (which, while pi explores, gets the same
+/// Normal(0, sigma) noise as every label). Only methods with D read it (`cilo`,
+/// `cilo-greedy`). It reads no reward and no expert action; its steps count in `env_steps`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SelfImitationConfig {

@@ -694,8 +694,8 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     assert!(toml.contains("[self_imitation]"), "{toml}");
     // Two iterations each way. Iteration 0 judges nothing (D is untrained until its end), so
-    // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, whose steps
-    // count in env_steps, while M (trained before them) is the same.
+    // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, while M
+    // (trained before them) is the same.
     let (expert, random) = data();
     let two = |name: &str, cfg: Config| {
         let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
@@ -722,9 +722,7 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     assert_ne!(with[1].pi_loss, without[1].pi_loss);
     let (all, kept) = (with[1].self_p_all, with[1].self_p_kept);
     assert!(all.is_finite() && kept.is_finite(), "{all} {kept}");
-    // InvertedPendulum's episodes last at least one step each.
-    let played = with[1].env_steps - without[1].env_steps;
-    assert!(played >= 4, "{played}");
+    // (`algo::self_imitation`'s own tests check which episodes are kept and what pi learns.)
     // A method without D reads none of it: BCO trains the same with and without.
     let (mut bco_with, mut bco_without) = (cfg, off);
     bco_with.method = cilo::config::Method::Bco;

@@ -16,6 +16,7 @@
 //! `self_imitation`, pi of a method with D also learns from its own noisy episodes that D finds
 //! most expert-like.
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use super::rollout::rollout;
@@ -36,6 +37,10 @@ const RNG_RECOVERY: u64 = 7;
 const RNG_PI_MEMBERS: u64 = 64;
 /// The fresh episodes that check a new best checkpoint (`selection_episodes`, in the trainer).
 pub(super) const RNG_SELECTION: u64 = 6;
+/// The noise on pi's actions in its own noisy episodes (`self_imitation`, in its module); their
+/// start states take `rng_seed(seed, it, RNG_SELF_IMITATION)`. (`rng_seed` draws from stream
+/// `purpose + 16`, so the purposes here stay below 16.)
+pub(super) const RNG_SELF_IMITATION: u64 = 8;
 
 impl Trainer {
     /// Runs iteration `self.progress.iteration` and returns its figures.
@@ -150,17 +155,25 @@ impl Trainer {
             }
             _ => None,
         };
-        let (mut pi_states, mut pi_labels) = match recovery {
-            Some(states_and_targets) => states_and_targets,
-            None => (self.expert.states.clone(), labels.clone()),
-        };
 
         // An option beyond the paper: pi also learns the actions it took in those of its own
-        // noisy episodes that D, as the last iteration left it, finds most expert-like.
+        // noisy episodes that D, as the last iteration left it, finds most expert-like. Their
+        // time counts as rollout time.
+        let own_clock = Instant::now();
+        let own = self.own_episodes(it)?;
+        let own_secs = own_clock.elapsed().as_secs_f64();
+        let mut pi_states = Cow::Borrowed(match &recovery {
+            Some((states, _)) => &states[..],
+            None => &self.expert.states[..],
+        });
+        let mut pi_labels = Cow::Borrowed(match &recovery {
+            Some((_, targets)) => &targets[..],
+            None => &labels[..],
+        });
         let mut own_steps = 0;
-        if let Some(own) = self.own_episodes(it)? {
-            pi_states.extend_from_slice(&own.states);
-            pi_labels.extend_from_slice(&own.actions);
+        if let Some(own) = &own {
+            pi_states.to_mut().extend_from_slice(&own.states);
+            pi_labels.to_mut().extend_from_slice(&own.actions);
             (row.self_p_all, row.self_p_kept) = (own.p_all, own.p_kept);
             own_steps = own.env_steps;
         }
@@ -197,7 +210,7 @@ impl Trainer {
                 None => self.nets.pi_average = Some(trained.clone()),
             }
         }
-        row.secs_pi = clock.elapsed().as_secs_f64();
+        row.secs_pi = clock.elapsed().as_secs_f64() - own_secs;
 
         // 4. Roll the policy out deterministically for N episodes; their returns give AER and P.
         let clock = Instant::now();
@@ -224,7 +237,7 @@ impl Trainer {
             + refine_steps
             + own_steps
             + episodes.iter().map(|e| e.len as u64).sum::<u64>();
-        row.secs_rollout = clock.elapsed().as_secs_f64();
+        row.secs_rollout = clock.elapsed().as_secs_f64() + own_secs;
         self.nets.release_acting_buffers();
 
         // 5. Train D on the agent's signatures against the expert's; its verdicts pick (6).

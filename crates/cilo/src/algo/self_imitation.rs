@@ -6,15 +6,11 @@
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-use super::cilo::rng_seed;
-use super::rollout::{rollout, RolloutError};
+use super::cilo::{rng_seed, RNG_SELF_IMITATION};
+use super::rollout::{rollout, Episode, RolloutError};
 use super::steps::{self, mean_std};
 use super::trainer::{rng_for, Trainer};
 use super::TrainError;
-
-/// The stream of the noise on the actions; the episodes' start states take
-/// `rng_seed(seed, it, RNG_SELF_IMITATION)`.
-const RNG_SELF_IMITATION: u64 = 8;
 
 /// The transitions of the kept episodes, and what they scored.
 pub(super) struct OwnEpisodes {
@@ -24,7 +20,7 @@ pub(super) struct OwnEpisodes {
     pub actions: Vec<f32>,
     /// Mean P of all the noisy episodes.
     pub p_all: f64,
-    /// Mean P of those kept.
+    /// Mean P of those kept (NaN if D could score none).
     pub p_kept: f64,
     /// The environment steps they took.
     pub env_steps: u64,
@@ -65,29 +61,141 @@ impl Trainer {
             Some(depth),
         )?;
         self.nets.release_acting_buffers();
-        let d = self.nets.d.as_mut().expect("checked above");
+        let Some(d) = self.nets.d.as_mut() else {
+            return Ok(None);
+        };
         let scores = steps::discriminator_scores(d, &played)?;
         d.release_buffers();
         let ps = self
             .refs
             .p_of(&played.iter().map(|e| e.ret).collect::<Vec<_>>());
-        let best = steps::highest(&scores, kept);
-        let (obs_dim, act_dim) = (self.expert.obs_dim, self.expert.act_dim);
-        let mut own = OwnEpisodes {
-            states: Vec::new(),
-            actions: Vec::new(),
+        let chosen = chosen(&scores, kept);
+        let (states, actions) =
+            transitions_of(&played, &chosen, self.expert.obs_dim, self.expert.act_dim);
+        Ok(Some(OwnEpisodes {
+            states,
+            actions,
             p_all: mean_std(&ps).0,
-            p_kept: mean_std(&best.iter().map(|&i| ps[i]).collect::<Vec<_>>()).0,
+            p_kept: mean_std(&chosen.iter().map(|&i| ps[i]).collect::<Vec<_>>()).0,
             env_steps: played.iter().map(|e| e.len as u64).sum(),
-        };
-        for &i in &best {
-            let e = &played[i];
-            // An episode's states hold its last state too, where no action was taken.
-            let acted = &e.states[..e.len * obs_dim];
-            own.states.extend(acted.iter().map(|&x| x as f32));
-            own.actions
-                .extend(e.actions[..e.len * act_dim].iter().map(|&x| x as f32));
+        }))
+    }
+}
+
+/// The `kept` episodes D scores highest, highest first; an episode D gave no finite score is
+/// never kept, so there may be fewer.
+fn chosen(scores: &[f64], kept: usize) -> Vec<usize> {
+    let mut best = steps::highest(scores, kept);
+    best.retain(|&i| scores[i].is_finite());
+    best
+}
+
+/// The states of episodes `chosen` at which an action was taken (an episode's states hold its
+/// last state too, where none was), as f32 rows, and those actions.
+fn transitions_of(
+    played: &[Episode],
+    chosen: &[usize],
+    obs_dim: usize,
+    act_dim: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let (mut states, mut actions) = (Vec::new(), Vec::new());
+    for &i in chosen {
+        let e = &played[i];
+        states.extend(e.states[..e.len * obs_dim].iter().map(|&x| x as f32));
+        actions.extend(e.actions[..e.len * act_dim].iter().map(|&x| x as f32));
+    }
+    (states, actions)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An episode of `len` steps whose state row t is `[t, t]` plus `base` and whose action at
+    /// t is `base + t + 0.5`.
+    fn episode(base: f64, len: usize) -> Episode {
+        Episode {
+            states: (0..=len).flat_map(|t| [base + t as f64; 2]).collect(),
+            actions: (0..len).map(|t| base + t as f64 + 0.5).collect(),
+            ret: 0.0,
+            rewards: vec![0.0; len],
+            terms: Vec::new(),
+            len,
+            terminated: false,
+            signature: Vec::new(),
         }
-        Ok(Some(own))
+    }
+
+    #[test]
+    fn the_kept_episodes_are_d_s_highest_each_state_with_its_own_action() {
+        let played = [episode(0.0, 3), episode(100.0, 2), episode(200.0, 4)];
+        let scores = [0.2, 0.9, 0.5];
+        let best = chosen(&scores, 2);
+        assert_eq!(best, vec![1, 2]);
+        let (states, actions) = transitions_of(&played, &best, 2, 1);
+        // Episode 1's two steps, then episode 2's four; not their last states.
+        assert_eq!(
+            states,
+            [100., 100., 101., 101., 200., 200., 201., 201., 202., 202., 203., 203.]
+        );
+        assert_eq!(actions, [100.5, 101.5, 200.5, 201.5, 202.5, 203.5]);
+        // Each action is the one taken at the state beside it.
+        for (s, a) in states.chunks(2).zip(&actions) {
+            assert_eq!(s[0] + 0.5, *a);
+        }
+    }
+
+    #[test]
+    fn without_noise_each_kept_action_is_pi_s_own_at_its_state() {
+        use crate::config::Config;
+        use crate::demo::{demo_expert, DEMO_ENV};
+        let o: Vec<String> = [
+            "iterations=3",
+            "random_pool.steps=3000",
+            "random_pool.train=2000",
+            "rollout_episodes=4",
+            "m.hidden=32",
+            "pi.hidden=32",
+            "pi.repeat=1",
+            "d.depth=3",
+            "self_imitation.episodes=5",
+            "self_imitation.keep=0.4",
+            "self_imitation.noise=0",
+        ]
+        .map(String::from)
+        .into();
+        let cfg = Config::resolve("paper", DEMO_ENV, None, &o).unwrap();
+        let (expert, random) = (
+            demo_expert(0).unwrap(),
+            crate::data::collect_random(DEMO_ENV, 3000, 0).unwrap(),
+        );
+        let tmp = tempfile::tempdir().unwrap();
+        let mut t = Trainer::create(cfg, &tmp.path().join("run"), &expert, &random, 1).unwrap();
+        assert!(
+            t.own_episodes(0).unwrap().is_none(),
+            "D is untrained at iteration 0"
+        );
+        t.run_for(1, |_| {}).unwrap();
+        let own = t.own_episodes(1).unwrap().expect("on from iteration 1");
+        let (d, a) = (t.expert.obs_dim, t.expert.act_dim);
+        assert_eq!(own.states.len() / d, own.actions.len() / a);
+        assert!(!own.actions.is_empty());
+        assert!(own.env_steps as usize >= own.actions.len() / a);
+        let (low, high) = t.bounds.clone();
+        let again = t.nets.act(&t.norm.apply(&own.states), &low, &high).unwrap();
+        for (k, (&taken, &pi)) in own.actions.iter().zip(&again).enumerate() {
+            let pi = pi.clamp(low[k % a], high[k % a]) as f32;
+            assert!(
+                (taken - pi).abs() < 1e-4,
+                "row {}: took {taken}, pi says {pi}",
+                k / a
+            );
+        }
+    }
+
+    #[test]
+    fn an_episode_d_could_not_score_is_never_kept() {
+        assert_eq!(chosen(&[f64::NAN, 0.1, f64::NAN], 3), vec![1]);
+        assert!(chosen(&[f64::NAN], 1).is_empty());
     }
 }

@@ -40,13 +40,15 @@ pub struct IterationMetrics {
     /// Transitions in `I_s` after this iteration.
     pub is_size: usize,
     /// Environment steps taken by the run so far: the random pool, the bursts from the expert's
-    /// states and the replays of M's labels included.
+    /// states, the replays of M's labels, the recovery walks, the label searches and
+    /// `self_imitation`'s noisy episodes included.
     pub env_steps: u64,
     /// Seconds spent training M.
     pub secs_m: f64,
     /// Seconds spent labelling the expert and training pi.
     pub secs_pi: f64,
-    /// Seconds spent rolling out.
+    /// Seconds spent rolling out (`self_imitation`'s noisy episodes and D's scores of them
+    /// included).
     pub secs_rollout: f64,
     /// Seconds spent on signatures and D.
     pub secs_d: f64,
