@@ -252,10 +252,12 @@ fn assert_same_training(
             .collect()
     };
     assert_eq!(figures(a_rows), figures(b_rows));
+    // A method without D has no d.safetensors: then neither run may have one.
     for file in ["pi.safetensors", "m.safetensors", "d.safetensors", "is.npz"] {
-        let x = std::fs::read(a.join("checkpoints/last").join(file)).unwrap();
-        let y = std::fs::read(b.join("checkpoints/last").join(file)).unwrap();
+        let x = std::fs::read(a.join("checkpoints/last").join(file)).ok();
+        let y = std::fs::read(b.join("checkpoints/last").join(file)).ok();
         assert!(x == y, "{file} differs with {what}");
+        assert!(x.is_some() || file == "d.safetensors", "{file} is missing");
     }
 }
 
@@ -659,13 +661,7 @@ fn sigma_from_the_agent_s_transitions_waits_for_them_and_resumes_exactly() {
     // error either way and the runs agree; from iteration 1 (I_s holds iteration 0's admitted
     // episodes) the same M is measured on fewer transitions: M's validation error is the
     // same, sigma and so pi's noisy targets are not.
-    let (expert, random) = data();
-    let two = |name: &str, cfg: Config| {
-        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run_for(2, |row| rows.push(row.clone())).unwrap();
-        rows
-    };
+    let two = |name: &str, cfg: Config| first_rows(&tmp.path().join(name), cfg, 2);
     let agent = two("agent", cfg.clone());
     cfg.pi.sigma_from = SigmaSource::Validation;
     let validation = two("validation", cfg.clone());
@@ -697,12 +693,7 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, while M
     // (trained before them) is the same.
     let (expert, random) = data();
-    let two = |name: &str, cfg: Config| {
-        let mut t = Trainer::create(cfg, &tmp.path().join(name), &expert, &random, 1).unwrap();
-        let mut rows = Vec::new();
-        t.run_for(2, |row| rows.push(row.clone())).unwrap();
-        rows
-    };
+    let two = |name: &str, cfg: Config| first_rows(&tmp.path().join(name), cfg, 2);
     let with = two("with", cfg.clone());
     let mut off = cfg.clone();
     off.self_imitation = Default::default();
@@ -735,11 +726,7 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
         a_rows.iter().map(figures).collect::<Vec<_>>(),
         b_rows.iter().map(figures).collect::<Vec<_>>()
     );
-    for file in ["pi.safetensors", "m.safetensors", "is.npz"] {
-        let x = std::fs::read(a.join("checkpoints/last").join(file)).unwrap();
-        let y = std::fs::read(b.join("checkpoints/last").join(file)).unwrap();
-        assert!(x == y, "{file} differs with self_imitation under bco");
-    }
+    assert_same_training((&a, &a_rows), (&b, &b_rows), "self_imitation under bco");
     // Off, it is left out of config.toml, which reads as before the option.
     let toml = std::fs::read_to_string(tmp.path().join("without/config.toml")).unwrap();
     assert!(!toml.contains("self_imitation"), "{toml}");
@@ -747,11 +734,16 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
 
 /// The metrics of iteration 0 of `cfg` trained in `dir` on the demo's data.
 fn first_row(dir: &Path, cfg: Config) -> cilo::run::metrics_log::IterationMetrics {
+    first_rows(dir, cfg, 1).remove(0)
+}
+
+/// The metrics of the first `n` iterations of `cfg` trained in `dir` on the demo's data.
+fn first_rows(dir: &Path, cfg: Config, n: usize) -> Vec<cilo::run::metrics_log::IterationMetrics> {
     let (expert, random) = data();
     let mut t = Trainer::create(cfg, dir, &expert, &random, 1).unwrap();
     let mut rows = Vec::new();
-    t.run_for(1, |row| rows.push(row.clone())).unwrap();
-    rows.remove(0)
+    t.run_for(n, |row| rows.push(row.clone())).unwrap();
+    rows
 }
 
 /// Runs `cfg` in `tmp` straight through and interrupted after two iterations, then checks that

@@ -345,10 +345,8 @@ pub fn admitted(cfg: &Config, iteration: usize, expert_prob: Option<&[f64]>) -> 
         AdmissionRule::AllThenFooled => fooled,
         AdmissionRule::TopFraction => {
             let k = ((prob.len() as f64 * cfg.admission.fraction).round() as usize).min(prob.len());
-            let mut order: Vec<usize> = (0..prob.len()).collect();
-            order.sort_by(|&i, &j| prob[j].total_cmp(&prob[i]).then(i.cmp(&j)));
             let mut keep = vec![false; prob.len()];
-            for &i in &order[..k] {
+            for i in highest(prob, k) {
                 keep[i] = true;
             }
             keep
