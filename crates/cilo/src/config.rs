@@ -458,8 +458,10 @@ pub struct RefineConfig {
 /// D, as the previous iteration left it, gives each the probability that it is the expert's; the
 /// `keep` share with the highest probability join pi's training data for this iteration, each
 /// state with the action taken there as its label (which, while pi explores, gets the same
-/// Normal(0, sigma) noise as every label). Only methods with D read it (`cilo`,
-/// `cilo-greedy`). It reads no reward and no expert action; its steps count in `env_steps`.
+/// Normal(0, sigma) noise as every label). With `paired`, pi also plays each start state
+/// without noise, and a noisy episode is kept only if D scores it above pi's own noise-free
+/// episode from the same start. Only methods with D read it (`cilo`, `cilo-greedy`). It reads
+/// no reward and no expert action; its steps count in `env_steps`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SelfImitationConfig {
@@ -473,6 +475,11 @@ pub struct SelfImitationConfig {
     /// half-width; the action is then clipped to the box.
     #[serde(default = "default_replay_noise")]
     pub noise: f64,
+    /// Also play each start state without noise, and keep a noisy episode only if D scores it
+    /// above that noise-free episode of pi's (of those, still at most the `keep` share); off by
+    /// default.
+    #[serde(default)]
+    pub paired: bool,
 }
 
 impl Default for SelfImitationConfig {
@@ -481,6 +488,7 @@ impl Default for SelfImitationConfig {
             episodes: 0,
             keep: default_self_imitation_keep(),
             noise: default_replay_noise(),
+            paired: false,
         }
     }
 }
@@ -1187,6 +1195,9 @@ mod tests {
         assert_eq!(c.self_imitation.kept(), 5);
         let c = resolve(&["self_imitation.episodes=3", "self_imitation.keep=0.01"]).unwrap();
         assert_eq!(c.self_imitation.kept(), 1, "at least one");
+        assert!(!c.self_imitation.paired, "unpaired by default");
+        let c = resolve(&["self_imitation.episodes=3", "self_imitation.paired=true"]).unwrap();
+        assert!(c.self_imitation.paired);
         for bad in ["0", "1.5", "nan", "-0.2"] {
             let e = resolve(&[
                 "self_imitation.episodes=4",

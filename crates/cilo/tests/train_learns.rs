@@ -713,6 +713,15 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     assert_ne!(with[1].pi_loss, without[1].pi_loss);
     let (all, kept) = (with[1].self_p_all, with[1].self_p_kept);
     assert!(all.is_finite() && kept.is_finite(), "{all} {kept}");
+    assert_eq!((with[0].self_kept, with[1].self_kept), (0, 2));
+    // Paired, pi plays the same noisy episodes (same pi, same streams) and keeps at most as
+    // many: only those D scores above pi's noise-free episode from the same start.
+    let mut paired = cfg.clone();
+    paired.self_imitation.paired = true;
+    let paired = two("paired", paired);
+    assert_eq!(figures(&paired[0]), figures(&with[0]));
+    assert_eq!(paired[1].self_p_all, all);
+    assert!(paired[1].self_kept <= 2, "{}", paired[1].self_kept);
     // (`algo::self_imitation`'s own tests check which episodes are kept and what pi learns.)
     // A method without D reads none of it: BCO trains the same with and without.
     let (mut bco_with, mut bco_without) = (cfg, off);

@@ -174,7 +174,7 @@ impl Trainer {
         if let Some(own) = &own {
             pi_states.to_mut().extend_from_slice(&own.states);
             pi_labels.to_mut().extend_from_slice(&own.actions);
-            (row.self_p_all, row.self_p_kept) = (own.p_all, own.p_kept);
+            (row.self_p_all, row.self_p_kept, row.self_kept) = (own.p_all, own.p_kept, own.kept);
             own_steps = own.env_steps;
         }
 

@@ -20,8 +20,10 @@ pub(super) struct OwnEpisodes {
     pub actions: Vec<f32>,
     /// Mean P of all the noisy episodes.
     pub p_all: f64,
-    /// Mean P of those kept (NaN if D could score none).
+    /// Mean P of those kept (NaN if none was).
     pub p_kept: f64,
+    /// How many were kept.
+    pub kept: usize,
     /// The environment steps they took.
     pub env_steps: u64,
 }
@@ -34,8 +36,13 @@ impl Trainer {
         if cfg.episodes == 0 || it == 0 || self.nets.d.is_none() {
             return Ok(None);
         }
-        let (episodes, kept, seed, depth) =
-            (cfg.episodes, cfg.kept(), self.cfg.seed, self.cfg.d.depth);
+        let (episodes, kept, paired, seed, depth) = (
+            cfg.episodes,
+            cfg.kept(),
+            cfg.paired,
+            self.cfg.seed,
+            self.cfg.d.depth,
+        );
         let (low, high) = (&self.bounds.0, &self.bounds.1);
         let scale: Vec<f64> = low
             .iter()
@@ -43,11 +50,28 @@ impl Trainer {
             .map(|(l, h)| cfg.noise * (h - l) / 2.0)
             .collect();
         let mut rng = rng_for(seed, it, RNG_SELF_IMITATION);
+        let starts = rng_seed(seed, it, RNG_SELF_IMITATION);
         let (norm, nets) = (&self.norm, &mut self.nets);
+        // With `paired`, pi's own noise-free episodes from the same start states (the same
+        // reset seed gives episode k the same start) are each noisy episode's bar.
+        let own = if paired {
+            Some(rollout(
+                &mut self.venv,
+                episodes,
+                starts,
+                |obs, _rows| {
+                    nets.act(&norm.apply_f64(obs), low, high)
+                        .map_err(|e| RolloutError::Policy(e.to_string()))
+                },
+                Some(depth),
+            )?)
+        } else {
+            None
+        };
         let played = rollout(
             &mut self.venv,
             episodes,
-            rng_seed(seed, it, RNG_SELF_IMITATION),
+            starts,
             |obs, _rows| {
                 let mut actions = nets
                     .act(&norm.apply_f64(obs), low, high)
@@ -65,11 +89,15 @@ impl Trainer {
             return Ok(None);
         };
         let scores = steps::discriminator_scores(d, &played)?;
+        let bars = match &own {
+            Some(own) => Some(steps::discriminator_scores(d, own)?),
+            None => None,
+        };
         d.release_buffers();
         let ps = self
             .refs
             .p_of(&played.iter().map(|e| e.ret).collect::<Vec<_>>());
-        let chosen = chosen(&scores, kept);
+        let chosen = chosen(&scores, kept, bars.as_deref());
         let (states, actions) =
             transitions_of(&played, &chosen, self.expert.obs_dim, self.expert.act_dim);
         Ok(Some(OwnEpisodes {
@@ -77,16 +105,30 @@ impl Trainer {
             actions,
             p_all: mean_std(&ps).0,
             p_kept: mean_std(&chosen.iter().map(|&i| ps[i]).collect::<Vec<_>>()).0,
-            env_steps: played.iter().map(|e| e.len as u64).sum(),
+            kept: chosen.len(),
+            env_steps: played
+                .iter()
+                .chain(own.iter().flatten())
+                .map(|e| e.len as u64)
+                .sum(),
         }))
     }
 }
 
-/// The `kept` episodes D scores highest, highest first; an episode D gave no finite score is
-/// never kept, so there may be fewer.
-fn chosen(scores: &[f64], kept: usize) -> Vec<usize> {
-    let mut best = steps::highest(scores, kept);
-    best.retain(|&i| scores[i].is_finite());
+/// The `kept` episodes D scores highest, highest first. An episode D gave no finite score is
+/// never kept, nor, with `bars`, one whose score is not above its own bar (its start state's
+/// noise-free episode's score), so there may be fewer.
+fn chosen(scores: &[f64], kept: usize, bars: Option<&[f64]>) -> Vec<usize> {
+    let eligible: Vec<f64> = match bars {
+        Some(bars) => scores
+            .iter()
+            .zip(bars)
+            .map(|(&s, &b)| if s > b { s } else { f64::NAN })
+            .collect(),
+        None => scores.to_vec(),
+    };
+    let mut best = steps::highest(&eligible, kept);
+    best.retain(|&i| eligible[i].is_finite());
     best
 }
 
@@ -130,7 +172,7 @@ mod tests {
     fn the_kept_episodes_are_d_s_highest_each_state_with_its_own_action() {
         let played = [episode(0.0, 3), episode(100.0, 2), episode(200.0, 4)];
         let scores = [0.2, 0.9, 0.5];
-        let best = chosen(&scores, 2);
+        let best = chosen(&scores, 2, None);
         assert_eq!(best, vec![1, 2]);
         let (states, actions) = transitions_of(&played, &best, 2, 1);
         // Episode 1's two steps, then episode 2's four; not their last states.
@@ -195,7 +237,22 @@ mod tests {
 
     #[test]
     fn an_episode_d_could_not_score_is_never_kept() {
-        assert_eq!(chosen(&[f64::NAN, 0.1, f64::NAN], 3), vec![1]);
-        assert!(chosen(&[f64::NAN], 1).is_empty());
+        assert_eq!(chosen(&[f64::NAN, 0.1, f64::NAN], 3, None), vec![1]);
+        assert!(chosen(&[f64::NAN], 1, None).is_empty());
+    }
+
+    #[test]
+    fn paired_a_noisy_episode_is_kept_only_above_its_own_start_s_noise_free_one() {
+        let scores = [0.9, 0.5, 0.3, 0.6, 0.8];
+        let bars = [0.95, 0.4, 0.2, 0.6, f64::NAN];
+        // 0 is below its bar, 3 only level with it, 4's bar could not be scored.
+        assert_eq!(chosen(&scores, 5, Some(&bars)), vec![1, 2]);
+        assert_eq!(
+            chosen(&scores, 1, Some(&bars)),
+            vec![1],
+            "still at most `kept`"
+        );
+        assert!(chosen(&scores, 5, Some(&[1.0; 5])).is_empty());
+        assert_eq!(chosen(&scores, 2, None), vec![0, 4]);
     }
 }

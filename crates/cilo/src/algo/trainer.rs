@@ -391,6 +391,15 @@ impl Trainer {
                     ("pi/loss", row.pi_loss),
                     ("pi/self_imitation_p_all", row.self_p_all),
                     ("pi/self_imitation_p_kept", row.self_p_kept),
+                    (
+                        "pi/self_imitation_kept",
+                        // Only where the option ran, as for the P figures.
+                        if row.self_p_all.is_nan() {
+                            f64::NAN
+                        } else {
+                            row.self_kept as f64
+                        },
+                    ),
                     ("D/accuracy", row.d_accuracy),
                     ("D/fooled", row.fooled as f64),
                     ("I_s/size", row.is_size as f64),

@@ -71,8 +71,11 @@ pub struct IterationMetrics {
     /// Mean P of the noisy episodes D judged for pi (`self_imitation`); NaN where it did not
     /// run (off, no D, iteration 0) or for rows logged before cilo recorded it.
     pub self_p_all: f64,
-    /// Mean P of those of them pi learned from, the ones D scored highest; NaN as above.
+    /// Mean P of those of them pi learned from, the ones D scored highest; NaN as above, and
+    /// where none was kept.
     pub self_p_kept: f64,
+    /// How many of them pi learned from; 0 where it did not run or was not recorded.
+    pub self_kept: usize,
 }
 
 const COLUMNS: &[&str] = &[
@@ -101,18 +104,19 @@ const COLUMNS: &[&str] = &[
     "label_replay_error",
     "self_p_all",
     "self_p_kept",
+    "self_kept",
 ];
 
 /// The headers of older logs, as the number of leading [`COLUMNS`] they hold: before the
-/// memory columns (20), before `label_replay_error` (22), and before the `self_imitation`
-/// columns (23). They are read (the missing figures as not recorded), and given the full header
-/// when a resumed run rewrites them.
-const OLDER_HEADERS: [usize; 3] = [20, 22, 23];
+/// memory columns (20), before `label_replay_error` (22), before the `self_imitation`
+/// columns (23), and before `self_kept` (25). They are read (the missing figures as not
+/// recorded), and given the full header when a resumed run rewrites them.
+const OLDER_HEADERS: [usize; 4] = [20, 22, 23, 25];
 
 impl IterationMetrics {
     fn to_row(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.1},{},{},{},{},{}",
             self.iteration,
             self.m_train_loss,
             self.m_val_error,
@@ -137,7 +141,8 @@ impl IterationMetrics {
             self.runs_in_process,
             self.label_replay_error,
             self.self_p_all,
-            self.self_p_kept
+            self.self_p_kept,
+            self.self_kept
         )
     }
 
@@ -179,6 +184,7 @@ impl IterationMetrics {
             label_replay_error: x_or_nan(22)?,
             self_p_all: x_or_nan(23)?,
             self_p_kept: x_or_nan(24)?,
+            self_kept: n_or_0(25)?,
         })
     }
 }
@@ -334,6 +340,9 @@ mod tests {
                 peak_mb: 99.0,
                 runs_in_process: 1,
                 label_replay_error: 0.75,
+                self_p_all: 0.25,
+                self_p_kept: 0.5,
+                self_kept: 4,
                 ..Default::default()
             }
             .to_row();
@@ -343,7 +352,12 @@ mod tests {
             let rows = MetricsLog::read(&path).unwrap();
             assert_eq!(rows.len(), 1, "{columns} columns");
             assert_eq!((rows[0].p_mean, rows[0].secs_total), (0.5, 2.0));
-            assert!(rows[0].self_p_all.is_nan() && rows[0].self_p_kept.is_nan());
+            if columns < 25 {
+                assert!(rows[0].self_p_all.is_nan() && rows[0].self_p_kept.is_nan());
+            } else {
+                assert_eq!((rows[0].self_p_all, rows[0].self_p_kept), (0.25, 0.5));
+            }
+            assert_eq!(rows[0].self_kept, 0, "not recorded before its column");
             if columns < 23 {
                 assert!(rows[0].label_replay_error.is_nan());
             } else {
@@ -363,6 +377,7 @@ mod tests {
                 label_replay_error: 0.25,
                 self_p_all: 0.5,
                 self_p_kept: 0.625,
+                self_kept: 3,
                 ..Default::default()
             })
             .unwrap();
@@ -370,16 +385,17 @@ mod tests {
             assert_eq!(text.lines().next().unwrap(), COLUMNS.join(","));
             let rows = MetricsLog::read(&path).unwrap();
             assert_eq!(rows.len(), 2, "{columns} columns, resumed");
-            assert!(rows[0].self_p_all.is_nan());
+            assert_eq!(rows[0].self_p_all.is_nan(), columns < 25);
             assert_eq!(
                 (
                     rows[1].peak_mb,
                     rows[1].runs_in_process,
                     rows[1].label_replay_error,
                     rows[1].self_p_all,
-                    rows[1].self_p_kept
+                    rows[1].self_p_kept,
+                    rows[1].self_kept
                 ),
-                (123.4, 2, 0.25, 0.5, 0.625)
+                (123.4, 2, 0.25, 0.5, 0.625, 3)
             );
         }
     }
