@@ -1,7 +1,8 @@
 //! Records which build of cilo this is, for each run's `machine.json`: the package version and
-//! the git commit of the sources (with `+dirty` when they have changes not committed), or
-//! `unknown commit` where there is no git checkout. A change in the code can change a run's
-//! rounding, so a table that mixes runs of different builds says so.
+//! the last git commit that changed the sources (with `+dirty` when they have changes not
+//! committed), or `unknown commit` where there is no git checkout. A change in the code can
+//! change a run's rounding, so a table that mixes runs of different builds says so; a commit
+//! that changes only docs or scripts leaves the label as it was.
 //!
 //! Hand-written rather than with `vergen`: it is one `git` call and one `git status`, where that
 //! crate would bring a dozen dependencies into the build.
@@ -36,8 +37,10 @@ fn main() {
     println!("cargo::rustc-env=CILO_BUILD={build}");
 }
 
-/// The commit checked out at `dir` (12 hex digits), with `+dirty` if tracked files of
-/// [`SOURCES`] differ from it; watches the files a new commit changes.
+/// The last commit before the one checked out at `dir` (itself included) that changed a file of
+/// [`SOURCES`] (12 hex digits; the checked-out one where the history holds none, as in a
+/// shallow clone), with `+dirty` if tracked files of [`SOURCES`] differ from it; watches the
+/// files a new commit changes.
 fn commit(dir: &Path) -> Option<String> {
     let git_dir = git(dir, &["rev-parse", "--absolute-git-dir"])?;
     let git_dir = PathBuf::from(git_dir);
@@ -49,7 +52,11 @@ fn commit(dir: &Path) -> Option<String> {
     for path in watched.iter().filter(|p| p.exists()) {
         println!("cargo::rerun-if-changed={}", path.display());
     }
-    let commit = git(dir, &["rev-parse", "--short=12", "HEAD"])?;
+    let mut log = vec!["log", "-1", "--format=%h", "--abbrev=12", "HEAD", "--"];
+    log.extend(SOURCES);
+    let commit = git(dir, &log)
+        .filter(|c| !c.is_empty())
+        .or_else(|| git(dir, &["rev-parse", "--short=12", "HEAD"]))?;
     let mut status = vec!["status", "--porcelain", "--untracked-files=no", "--"];
     status.extend(SOURCES);
     let clean = git(dir, &status)?.is_empty();

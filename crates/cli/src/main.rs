@@ -6,7 +6,9 @@ use clap::{Parser, Subcommand};
 
 /// Continuous Imitation Learning from Observation.
 #[derive(Parser)]
-#[command(name = "cilo", version, about, long_about = None)]
+// `cilo --version` names the build as each run's `machine.json` does: the version and the last
+// commit that changed the code.
+#[command(name = "cilo", version = cilo::run::machine::BUILD, about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

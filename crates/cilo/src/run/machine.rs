@@ -26,7 +26,8 @@ pub struct Machine {
     /// Whether `CILO_NN_NO_AVX512` made the networks' matrix products skip AVX-512.
     #[serde(default)]
     pub nn_avx512_disabled: bool,
-    /// The build that trained the run: the package version and the git commit of its sources
+    /// The build that trained the run: the package version and the last git commit that changed
+    /// its sources
     /// (`0.1.0 5720ebd1c0de`, `+dirty` with uncommitted changes, `unknown commit` outside a
     /// checkout). Absent in runs from before it was recorded (2026-12-24).
     #[serde(default, skip_serializing_if = "Option::is_none")]
