@@ -4,22 +4,34 @@
 //! change a run's rounding, so a table that mixes runs of different builds says so; a commit
 //! that changes only docs or scripts leaves the label as it was.
 //!
-//! Hand-written rather than with `vergen`: it is one `git` call and one `git status`, where that
-//! crate would bring a dozen dependencies into the build.
+//! Hand-written rather than with `vergen`: it is a few `git` calls, where that crate would bring
+//! a dozen dependencies into the build.
 
 use std::env;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// The sources, relative to this crate, whose changes make a build `+dirty`: edits elsewhere
-/// (docs, scripts) change nothing a run computes, nor make cargo run this script again.
-const SOURCES: [&str; 6] = [
+/// The files, relative to this crate, that make what a run computes: the label names the last
+/// commit that changed one of them, and a change not committed makes the build `+dirty`. Edits
+/// elsewhere (docs, scripts) change nothing a run computes, nor make cargo run this script
+/// again.
+const SOURCES: [&str; 16] = [
     "src",
     "presets",
+    "build.rs",
+    "Cargo.toml",
     "../pathsig/src",
+    "../pathsig/Cargo.toml",
     "../envs/src",
+    "../envs/assets",
+    "../envs/build.rs",
+    "../envs/tools",
+    "../envs/Cargo.toml",
     "../cli/src",
+    "../cli/Cargo.toml",
+    "../../Cargo.toml",
     "../../Cargo.lock",
+    "../../.cargo",
 ];
 
 fn main() {
@@ -37,26 +49,44 @@ fn main() {
     println!("cargo::rustc-env=CILO_BUILD={build}");
 }
 
-/// The last commit before the one checked out at `dir` (itself included) that changed a file of
-/// [`SOURCES`] (12 hex digits; the checked-out one where the history holds none, as in a
-/// shallow clone), with `+dirty` if tracked files of [`SOURCES`] differ from it; watches the
-/// files a new commit changes.
+/// The last commit up to the one checked out at `dir` that changed a file of [`SOURCES`] (12 hex
+/// digits), or the checked-out one in a shallow clone, whose history is cut short; with
+/// `+dirty` if tracked files of [`SOURCES`] differ from it. Watches the files a new commit
+/// changes.
 fn commit(dir: &Path) -> Option<String> {
-    let git_dir = git(dir, &["rev-parse", "--absolute-git-dir"])?;
-    let git_dir = PathBuf::from(git_dir);
-    let mut watched = vec![git_dir.join("HEAD"), git_dir.join("packed-refs")];
+    // Through `--git-path`, so that in a linked worktree the branch and `packed-refs` are found
+    // in the common directory.
+    let path = |name: &str| git(dir, &["rev-parse", "--git-path", name]).map(|p| dir.join(p));
+    let mut watched = vec![path("HEAD")?, path("packed-refs")?];
     if let Some(head_ref) = git(dir, &["symbolic-ref", "-q", "HEAD"]) {
-        watched.push(git_dir.join(head_ref));
+        let branch = path(&head_ref)?;
+        // Its directory too: cargo scans a directory's files, so a branch file that `git
+        // pack-refs` removed and a new commit wrote again is seen.
+        watched.extend(branch.parent().map(Path::to_path_buf));
+        watched.push(branch);
     }
     // Cargo runs the script again on every build while a watched path is missing.
     for path in watched.iter().filter(|p| p.exists()) {
         println!("cargo::rerun-if-changed={}", path.display());
     }
-    let mut log = vec!["log", "-1", "--format=%h", "--abbrev=12", "HEAD", "--"];
-    log.extend(SOURCES);
-    let commit = git(dir, &log)
-        .filter(|c| !c.is_empty())
-        .or_else(|| git(dir, &["rev-parse", "--short=12", "HEAD"]))?;
+    let head = git(dir, &["rev-parse", "--short=12", "HEAD"])?;
+    // A shallow clone's first commit seems to add every file, so the last change is not known.
+    let shallow = git(dir, &["rev-parse", "--is-shallow-repository"]).as_deref() != Some("false");
+    let commit = if shallow {
+        head
+    } else {
+        let mut log = vec![
+            "log",
+            "-1",
+            "--no-show-signature",
+            "--format=%h",
+            "--abbrev=12",
+            "HEAD",
+            "--",
+        ];
+        log.extend(SOURCES);
+        git(dir, &log).filter(|c| !c.is_empty()).unwrap_or(head)
+    };
     let mut status = vec!["status", "--porcelain", "--untracked-files=no", "--"];
     status.extend(SOURCES);
     let clean = git(dir, &status)?.is_empty();

@@ -477,8 +477,9 @@ pub struct SelfImitationConfig {
     pub noise: f64,
     /// Also play each start state without noise, and keep a noisy episode only if D scores it
     /// above that noise-free episode of pi's (of those, still at most the `keep` share); off by
-    /// default.
-    #[serde(default)]
+    /// default (and then left out of `config.toml`). With `noise` 0 the noisy episodes are
+    /// pi's own, so none is kept.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub paired: bool,
 }
 

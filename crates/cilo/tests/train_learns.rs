@@ -689,6 +689,7 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     let dir = resumes_exactly(tmp.path(), cfg.clone(), &[]);
     let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     assert!(toml.contains("[self_imitation]"), "{toml}");
+    assert!(!toml.contains("paired"), "unpaired, the default, is left out: {toml}");
     // Two iterations each way. Iteration 0 judges nothing (D is untrained until its end), so
     // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, while M
     // (trained before them) is the same.
@@ -722,6 +723,18 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     assert_eq!(figures(&paired[0]), figures(&with[0]));
     assert_eq!(paired[1].self_p_all, all);
     assert!(paired[1].self_kept <= 2, "{}", paired[1].self_kept);
+    // Without noise each noisy episode is its start's noise-free one, so D scores it level with
+    // its bar and none is kept (a misaligned pair would keep some): pi trains as without the
+    // option, and only the steps differ, both episodes' of each start.
+    let mut level = cfg.clone();
+    level.self_imitation.paired = true;
+    level.self_imitation.noise = 0.0;
+    let level = two("paired-noise-free", level);
+    assert_eq!(level[1].self_kept, 0);
+    assert!(level[1].self_p_kept.is_nan() && level[1].self_p_all.is_finite());
+    assert_eq!(level[1].pi_loss, without[1].pi_loss);
+    assert_eq!(level[1].p_mean, without[1].p_mean);
+    assert!(level[1].env_steps > without[1].env_steps);
     // (`algo::self_imitation`'s own tests check which episodes are kept and what pi learns.)
     // A method without D reads none of it: BCO trains the same with and without.
     let (mut bco_with, mut bco_without) = (cfg, off);

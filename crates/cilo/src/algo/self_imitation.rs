@@ -104,7 +104,11 @@ impl Trainer {
             states,
             actions,
             p_all: mean_std(&ps).0,
-            p_kept: mean_std(&chosen.iter().map(|&i| ps[i]).collect::<Vec<_>>()).0,
+            p_kept: if chosen.is_empty() {
+                f64::NAN
+            } else {
+                mean_std(&chosen.iter().map(|&i| ps[i]).collect::<Vec<_>>()).0
+            },
             kept: chosen.len(),
             env_steps: played
                 .iter()
