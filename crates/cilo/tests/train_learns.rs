@@ -689,7 +689,10 @@ fn own_noisy_episodes_that_d_judges_best_train_pi_and_resume_exactly() {
     let dir = resumes_exactly(tmp.path(), cfg.clone(), &[]);
     let toml = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     assert!(toml.contains("[self_imitation]"), "{toml}");
-    assert!(!toml.contains("paired"), "unpaired, the default, is left out: {toml}");
+    assert!(
+        !toml.contains("paired"),
+        "unpaired, the default, is left out: {toml}"
+    );
     // Two iterations each way. Iteration 0 judges nothing (D is untrained until its end), so
     // the runs agree there; at iteration 1 pi also learns 2 of 4 noisy episodes, while M
     // (trained before them) is the same.

@@ -466,6 +466,15 @@ pub struct Comparison {
 }
 
 /// Whether two references are the same up to the rounding of the files' digits.
+/// Whether two rows hold the same seeds with the same episodes: their start states and P.
+fn same_scores(a: &Row, b: &Row) -> bool {
+    a.seeds.len() == b.seeds.len()
+        && a.seeds
+            .iter()
+            .zip(&b.seeds)
+            .all(|(s, t)| (s.seed, &s.env_seeds, &s.p) == (t.seed, &t.env_seeds, &t.p))
+}
+
 fn same_references(a: References, b: References) -> bool {
     let scale = (a.expert - a.random).abs().max(1.0);
     (a.expert - b.expert).abs() <= 1e-6 * scale && (a.random - b.random).abs() <= 1e-6 * scale
@@ -553,6 +562,19 @@ pub fn read(sources: &[Source]) -> Result<Comparison, CompareError> {
             method_rank(&r.method).1,
         )
     });
+    // The expert agent of one task on the same seeds' start states plays the same episodes in
+    // every reproduction that played it: one row, under the first label, not one per label.
+    let mut kept: Vec<Row> = Vec::with_capacity(out.len());
+    for row in out {
+        let repeated = row.method == AGENT_METHOD
+            && kept
+                .iter()
+                .any(|k| k.method == AGENT_METHOD && k.task == row.task && same_scores(k, &row));
+        if !repeated {
+            kept.push(row);
+        }
+    }
+    let out = kept;
     let references = tasks
         .iter()
         .filter_map(|t| {
@@ -790,6 +812,49 @@ mod tests {
         assert_eq!((d[0].paired, d[1].paired), (None, None));
         let md = markdown(&c);
         assert!(md.contains("| T | `x` cilo | `x` bc | +0.185 |"), "{md}");
+    }
+
+    #[test]
+    fn the_expert_agent_on_the_same_episodes_in_two_sources_is_one_row() {
+        let dir = tempfile::tempdir().unwrap();
+        let agent = seed_lines("T", AGENT_METHOD, 0, 10, &[97.0, 99.0]);
+        let a = write(
+            dir.path(),
+            "a.csv",
+            &(seed_lines("T", "cilo", 0, 10, &[90.0, 91.0]) + &agent),
+        );
+        let b = write(
+            dir.path(),
+            "b.csv",
+            &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]) + &agent),
+        );
+        let names = |c: &Comparison| -> Vec<(String, String)> {
+            c.rows
+                .iter()
+                .map(|r| (r.label.clone(), r.method.clone()))
+                .collect()
+        };
+        let c = read(&[source("one", &a), source("two", &b)]).unwrap();
+        let row = |l: &str, m: &str| (l.to_string(), m.to_string());
+        assert_eq!(
+            names(&c),
+            [
+                row("one", "cilo"),
+                row("two", "cilo"),
+                row("one", AGENT_METHOD)
+            ]
+        );
+        // Each CILO row against the other and the agent once: three differences, not four.
+        assert_eq!(differences(&c).len(), 3);
+        // On other episodes (another seed's, or other returns) it is a row of its own.
+        let other = seed_lines("T", AGENT_METHOD, 0, 10, &[97.0, 98.0]);
+        let b = write(
+            dir.path(),
+            "b.csv",
+            &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]) + &other),
+        );
+        let c = read(&[source("one", &a), source("two", &b)]).unwrap();
+        assert_eq!(names(&c).len(), 4);
     }
 
     #[test]
