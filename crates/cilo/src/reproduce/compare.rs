@@ -465,7 +465,6 @@ pub struct Comparison {
     pub references: Vec<(String, References)>,
 }
 
-/// Whether two references are the same up to the rounding of the files' digits.
 /// Whether two rows hold the same seeds with the same episodes: their start states and P.
 fn same_scores(a: &Row, b: &Row) -> bool {
     a.seeds.len() == b.seeds.len()
@@ -475,6 +474,7 @@ fn same_scores(a: &Row, b: &Row) -> bool {
             .all(|(s, t)| (s.seed, &s.env_seeds, &s.p) == (t.seed, &t.env_seeds, &t.p))
 }
 
+/// Whether two references are the same up to the rounding of the files' digits.
 fn same_references(a: References, b: References) -> bool {
     let scale = (a.expert - a.random).abs().max(1.0);
     (a.expert - b.expert).abs() <= 1e-6 * scale && (a.random - b.random).abs() <= 1e-6 * scale
@@ -844,17 +844,41 @@ mod tests {
                 row("one", AGENT_METHOD)
             ]
         );
-        // Each CILO row against the other and the agent once: three differences, not four.
+        // Each CILO row against the other and the agent once: three differences, not five.
         assert_eq!(differences(&c).len(), 3);
-        // On other episodes (another seed's, or other returns) it is a row of its own.
-        let other = seed_lines("T", AGENT_METHOD, 0, 10, &[97.0, 98.0]);
+        // On other episodes it is a row of its own: other returns, other start states, another
+        // seed, a seed more, or the same lines under another task.
+        for (what, other) in [
+            (
+                "returns",
+                seed_lines("T", AGENT_METHOD, 0, 10, &[97.0, 98.0]),
+            ),
+            (
+                "starts",
+                seed_lines("T", AGENT_METHOD, 0, 20, &[97.0, 99.0]),
+            ),
+            ("seed", seed_lines("T", AGENT_METHOD, 1, 10, &[97.0, 99.0])),
+            (
+                "seeds",
+                agent.clone() + &seed_lines("T", AGENT_METHOD, 1, 11, &[97.0, 99.0]),
+            ),
+        ] {
+            let b = write(
+                dir.path(),
+                "b.csv",
+                &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]) + &other),
+            );
+            let c = read(&[source("one", &a), source("two", &b)]).unwrap();
+            assert_eq!(names(&c).len(), 4, "other {what}");
+        }
         let b = write(
             dir.path(),
             "b.csv",
-            &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0]) + &other),
+            &(seed_lines("U", "cilo", 0, 10, &[95.0, 96.0])
+                + &seed_lines("U", AGENT_METHOD, 0, 10, &[97.0, 99.0])),
         );
         let c = read(&[source("one", &a), source("two", &b)]).unwrap();
-        assert_eq!(names(&c).len(), 4);
+        assert_eq!(names(&c).len(), 4, "another task");
     }
 
     #[test]
