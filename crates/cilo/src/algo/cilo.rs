@@ -222,10 +222,7 @@ impl Trainer {
             &mut self.venv,
             cfg.rollout_episodes,
             rng_seed(seed, it, 0),
-            |obs, _rows| {
-                nets.act(&norm.apply_f64(obs), low, high)
-                    .map_err(|e| super::rollout::RolloutError::Policy(e.to_string()))
-            },
+            |obs, _rows| Ok(nets.act(&norm.apply_f64(obs), low, high)?),
             uses_d.then_some(cfg.d.depth),
         )?;
         let returns: Vec<f64> = episodes.iter().map(|e| e.ret).collect();

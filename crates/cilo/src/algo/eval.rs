@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::episode_parts::{episode_parts, EpisodePart};
-use super::rollout::{rollout, RolloutError};
+use super::rollout::rollout;
 use super::state;
 use super::state_distance;
 use super::steps::{mean_std, performance};
@@ -541,28 +541,21 @@ fn evaluate_with(
         episodes,
         first_seed,
         |obs, _| {
-            let policy = |e: NnError| RolloutError::Policy(e.to_string());
             if networks > 1 {
-                return runs_actions(&mut runs, obs, &low, &high).map_err(policy);
+                return Ok(runs_actions(&mut runs, obs, &low, &high)?);
             }
             let x = norm.apply_f64(obs);
             match fast.as_mut() {
                 None => Ok(runs[0][0]
                     .pi
-                    .predict(&x)
-                    .map_err(policy)?
+                    .predict(&x)?
                     .iter()
                     .map(|&v| f64::from(v))
                     .collect()),
                 Some(f) => {
                     let mut out = Vec::with_capacity(x.len() / d * a);
                     for row in x.chunks_exact(d) {
-                        out.extend(
-                            f.predict(row)
-                                .map_err(policy)?
-                                .iter()
-                                .map(|&v| f64::from(v)),
-                        );
+                        out.extend(f.predict(row)?.iter().map(|&v| f64::from(v)));
                     }
                     Ok(out)
                 }
@@ -677,7 +670,7 @@ pub(crate) fn episode_ps(
         venv,
         episodes,
         seed,
-        |obs, _| act(&norm.apply_f64(obs)).map_err(|e| RolloutError::Policy(e.to_string())),
+        |obs, _| Ok(act(&norm.apply_f64(obs))?),
         None,
     )?;
     Ok(eps

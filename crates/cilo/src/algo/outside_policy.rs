@@ -196,5 +196,11 @@ mod tests {
             let alone = play_copy_episode("InvertedPendulum-v5", &Lean(2.0), seed, copies, k);
             assert_eq!(alone.unwrap(), (a[k].ret, a[k].terminated), "episode {k}");
         }
+        let other = rolled_out(&Lean(2.0), copies, episodes, seed + 1);
+        assert_ne!(
+            other[0].states[..4],
+            a[0].states[..4],
+            "another seed, other starts"
+        );
     }
 }

@@ -163,29 +163,16 @@ pub enum RolloutError {
     Signature(pathsig::SigError),
 }
 
+/// A network's failure while acting is the policy's.
+impl From<crate::nn::NnError> for RolloutError {
+    fn from(e: crate::nn::NnError) -> Self {
+        RolloutError::Policy(e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_same_seed_gives_each_episode_the_same_start_whatever_the_policy() {
-        // Two copies, five episodes: copies reset after episodes of different lengths.
-        let mut venv = VecEnv::new("InvertedPendulum-v5", 2, 1).unwrap();
-        let d = venv.obs_dim();
-        let still = rollout(&mut venv, 5, 11, |_, rows| Ok(vec![0.0; rows]), None).unwrap();
-        let pushed = rollout(&mut venv, 5, 11, |_, rows| Ok(vec![2.5; rows]), None).unwrap();
-        let lens: Vec<usize> = still.iter().chain(&pushed).map(|e| e.len).collect();
-        assert!(lens.windows(2).any(|w| w[0] != w[1]), "{lens:?}");
-        for (k, (a, b)) in still.iter().zip(&pushed).enumerate() {
-            assert_eq!(a.states[..d], b.states[..d], "episode {k}");
-        }
-        let other = rollout(&mut venv, 5, 12, |_, rows| Ok(vec![0.0; rows]), None).unwrap();
-        assert_ne!(
-            other[0].states[..d],
-            still[0].states[..d],
-            "another seed, other starts"
-        );
-    }
 
     #[test]
     fn an_episodes_reward_terms_add_up_to_its_return() {

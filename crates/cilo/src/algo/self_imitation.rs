@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 
 use super::cilo::{rng_seed, RNG_SELF_IMITATION};
-use super::rollout::{rollout, Episode, RolloutError};
+use super::rollout::{rollout, Episode};
 use super::steps::{self, mean_std};
 use super::trainer::{rng_for, Trainer};
 use super::TrainError;
@@ -59,10 +59,7 @@ impl Trainer {
                 &mut self.venv,
                 episodes,
                 starts,
-                |obs, _rows| {
-                    nets.act(&norm.apply_f64(obs), low, high)
-                        .map_err(|e| RolloutError::Policy(e.to_string()))
-                },
+                |obs, _rows| Ok(nets.act(&norm.apply_f64(obs), low, high)?),
                 Some(depth),
             )?)
         } else {
@@ -73,9 +70,7 @@ impl Trainer {
             episodes,
             starts,
             |obs, _rows| {
-                let mut actions = nets
-                    .act(&norm.apply_f64(obs), low, high)
-                    .map_err(|e| RolloutError::Policy(e.to_string()))?;
+                let mut actions = nets.act(&norm.apply_f64(obs), low, high)?;
                 for (v, s) in actions.iter_mut().zip(scale.iter().cycle()) {
                     let z: f64 = rng.sample(StandardNormal);
                     *v += s * z;

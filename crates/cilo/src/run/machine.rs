@@ -28,7 +28,8 @@ pub struct Machine {
     pub nn_avx512_disabled: bool,
     /// The build that trained the run: the package version and the last git commit that changed
     /// its sources (`0.1.0 5720ebd1c0de`, `+dirty` with changes to them not committed, `unknown
-    /// commit` outside a checkout; in a shallow clone the commit checked out). Absent in runs from before it was recorded (2026-12-24).
+    /// commit` outside a checkout; in a shallow clone the commit checked out). Absent in runs
+    /// from before it was recorded (2026-12-24).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub build: Option<String>,
 }
