@@ -13,6 +13,7 @@
 //! rows scored against different references are refused rather than compared.
 
 use std::collections::BTreeMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
@@ -148,6 +149,22 @@ pub enum CompareError {
         /// Its random return.
         second_random: f64,
     },
+    /// A `--seed` item that is not a seed or a non-empty range `A..B`.
+    #[error("`--seed {item}`: expected a seed S or a range A..B (seeds A to B-1) with A < B")]
+    BadSeed {
+        /// The item as given.
+        item: String,
+    },
+    /// A `--seed` item that picks no seed of any source.
+    #[error("`--seed {item}`: no source holds {what}; the sources hold seeds {present}")]
+    SeedAbsent {
+        /// The item as given.
+        item: String,
+        /// What it asked for (`seed 5`, `a seed from 3 to 4`).
+        what: String,
+        /// The seeds the sources hold.
+        present: String,
+    },
     /// One row gets the same seed from two sources of its label (or twice from one).
     #[error(
         "row {row}: seed {seed} comes from both {first} and {second}; give the sources \
@@ -196,6 +213,78 @@ impl Source {
             path.to_path_buf()
         };
         Ok(Source { label, file })
+    }
+}
+
+/// Which seeds of the sources to compare (`cilo compare --seed`): all of them, or those of a
+/// list of seeds and half-open ranges.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SeedFilter {
+    /// Each item as given and the seeds it picks; empty for every seed.
+    items: Vec<(String, Range<u64>)>,
+}
+
+impl SeedFilter {
+    /// Every seed.
+    pub fn all() -> SeedFilter {
+        SeedFilter::default()
+    }
+
+    /// The seeds of `items`, each a seed `S` or a range `A..B` (seeds A to B-1, A < B).
+    pub fn parse<S: AsRef<str>>(items: &[S]) -> Result<SeedFilter, CompareError> {
+        let items = items
+            .iter()
+            .map(|item| {
+                let item = item.as_ref();
+                let bad = || CompareError::BadSeed {
+                    item: item.to_string(),
+                };
+                let number = |t: &str| t.trim().parse::<u64>().map_err(|_| bad());
+                let range = match item.split_once("..") {
+                    Some((a, b)) => number(a)?..number(b)?,
+                    None => {
+                        let s = number(item)?;
+                        s..s.checked_add(1).ok_or_else(bad)?
+                    }
+                };
+                if range.is_empty() {
+                    return Err(bad());
+                }
+                Ok((item.to_string(), range))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(SeedFilter { items })
+    }
+
+    /// Whether it picks `seed`.
+    pub fn contains(&self, seed: u64) -> bool {
+        self.items.is_empty() || self.items.iter().any(|(_, r)| r.contains(&seed))
+    }
+
+    /// The first item that picks none of `present`, as the error that says so.
+    fn check(&self, present: &[u64]) -> Result<(), CompareError> {
+        let Some((item, range)) = self
+            .items
+            .iter()
+            .find(|(_, r)| !present.iter().any(|s| r.contains(s)))
+        else {
+            return Ok(());
+        };
+        let what = if range.end - range.start == 1 {
+            format!("seed {}", range.start)
+        } else {
+            format!("a seed from {} to {}", range.start, range.end - 1)
+        };
+        let present = present
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", ");
+        Err(CompareError::SeedAbsent {
+            item: item.clone(),
+            what,
+            present,
+        })
     }
 }
 
@@ -482,6 +571,12 @@ fn same_references(a: References, b: References) -> bool {
 
 /// Reads every source and groups its episodes into rows.
 pub fn read(sources: &[Source]) -> Result<Comparison, CompareError> {
+    read_seeds(sources, &SeedFilter::all())
+}
+
+/// Reads every source and groups the episodes of the seeds `seeds` picks into rows; an item of
+/// `seeds` that picks no seed of any source is refused.
+pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, CompareError> {
     if sources.is_empty() {
         return Err(CompareError::NoSources);
     }
@@ -491,6 +586,7 @@ pub fn read(sources: &[Source]) -> Result<Comparison, CompareError> {
     // (label, task, method) -> seeds by seed
     let mut rows: BTreeMap<(String, String, String), BTreeMap<u64, SeedScores>> = BTreeMap::new();
     let mut method_order: Vec<String> = Vec::new();
+    let mut present: Vec<u64> = Vec::new();
     for src in sources {
         let file = src.file.display().to_string();
         let episodes = read_file(&src.file)?;
@@ -516,6 +612,12 @@ pub fn read(sources: &[Source]) -> Result<Comparison, CompareError> {
         }
         for key in &episodes.order {
             let (task, method, seed) = key;
+            if !present.contains(seed) {
+                present.push(*seed);
+            }
+            if !seeds.contains(*seed) {
+                continue;
+            }
             if !tasks.contains(task) {
                 tasks.push(task.clone());
             }
@@ -537,6 +639,8 @@ pub fn read(sources: &[Source]) -> Result<Comparison, CompareError> {
             row.insert(*seed, scores);
         }
     }
+    present.sort_unstable();
+    seeds.check(&present)?;
     let method_rank = |m: &str| -> (usize, usize) {
         let group = match m {
             "cilo" => 0,
@@ -946,6 +1050,88 @@ mod tests {
             .to_string();
         assert!(e.contains("missing.csv: reading the file"), "{e}");
         assert!(matches!(read(&[]), Err(CompareError::NoSources)));
+    }
+
+    #[test]
+    fn a_seed_filter_keeps_only_its_seeds_of_every_source_and_refuses_what_picks_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let agent = |seed| seed_lines("T", AGENT_METHOD, seed, 10 + seed, &[100.0, 99.0]);
+        let a = write(
+            dir.path(),
+            "a.csv",
+            &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0])
+                + &seed_lines("T", "cilo", 1, 11, &[97.0, 98.0])
+                + &agent(0)
+                + &agent(1)),
+        );
+        let b = write(
+            dir.path(),
+            "b.csv",
+            &(seed_lines("T", "cilo", 0, 10, &[90.0, 91.0]) + &agent(0)),
+        );
+        let sources = [source("a", &a), source("b", &b)];
+        let rows = |c: &Comparison| -> Vec<(String, String, Vec<u64>)> {
+            c.rows
+                .iter()
+                .map(|r| {
+                    let seeds = r.seeds.iter().map(|s| s.seed).collect();
+                    (r.label.clone(), r.method.clone(), seeds)
+                })
+                .collect()
+        };
+        let row = |l: &str, m: &str, seeds: &[u64]| (l.to_string(), m.to_string(), seeds.to_vec());
+        // every seed: the agent's rows differ (seeds 0 and 1 against seed 0), so both stay
+        let all = read_seeds(&sources, &SeedFilter::all()).unwrap();
+        assert_eq!(all, read(&sources).unwrap());
+        assert_eq!(
+            rows(&all),
+            [
+                row("a", "cilo", &[0, 1]),
+                row("b", "cilo", &[0]),
+                row("a", AGENT_METHOD, &[0, 1]),
+                row("b", AGENT_METHOD, &[0]),
+            ]
+        );
+        // seed 0 alone: the agent plays the same episodes under both labels, so one row
+        let zero = read_seeds(&sources, &SeedFilter::parse(&["0"]).unwrap()).unwrap();
+        assert_eq!(
+            rows(&zero),
+            [
+                row("a", "cilo", &[0]),
+                row("b", "cilo", &[0]),
+                row("a", AGENT_METHOD, &[0]),
+            ]
+        );
+        let d = differences(&zero);
+        assert!(d.iter().all(|d| d.paired.is_some()), "{d:?}");
+        // a range and a list pick the same seeds
+        let range = SeedFilter::parse(&["1..2"]).unwrap();
+        let list = SeedFilter::parse(&["1"]).unwrap();
+        assert_eq!(
+            read_seeds(&sources, &range).unwrap().rows,
+            read_seeds(&sources, &list).unwrap().rows
+        );
+        assert_eq!(
+            rows(&read_seeds(&sources, &list).unwrap())[0],
+            row("a", "cilo", &[1])
+        );
+        assert!((0..=3).all(|s| SeedFilter::parse(&["0", "2..4"]).unwrap().contains(s) == (s != 1)));
+        // items that are not seeds or ranges, and items that pick no seed of any source
+        for bad in ["x", "-1", "2..2", "3..1", "1..", "..2", ""] {
+            let e = SeedFilter::parse(&[bad]).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("`--seed {bad}`: expected a seed")),
+                "{e}"
+            );
+        }
+        for (item, what) in [("5", "seed 5"), ("2..4", "a seed from 2 to 3")] {
+            let filter = SeedFilter::parse(&["0", item]).unwrap();
+            let e = read_seeds(&sources, &filter).unwrap_err().to_string();
+            assert_eq!(
+                e,
+                format!("`--seed {item}`: no source holds {what}; the sources hold seeds 0, 1")
+            );
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use cilo::reproduce::compare::{markdown, read, Source};
+use cilo::reproduce::compare::{markdown, read_seeds, SeedFilter, Source};
 
 /// Arguments of `cilo compare`.
 #[derive(clap::Args)]
@@ -14,6 +14,11 @@ pub struct Args {
     /// its path.
     #[arg(required = true, value_name = "[LABEL=]PATH")]
     sources: Vec<String>,
+    /// Compare only these seeds of every source: a seed `S` or a range `A..B` (seeds A to B-1),
+    /// repeated or comma-separated (`--seed 0`, `--seed 0,2`, `--seed 1..3`). Unlike
+    /// `reproduce --seeds N`, a number here is a seed, not a count. Every seed when absent.
+    #[arg(long = "seed", value_name = "S|A..B", value_delimiter = ',')]
+    seeds: Vec<String>,
     /// Write the Markdown here (whole, by rename) instead of printing it.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -26,7 +31,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .iter()
         .map(|s| Source::parse(s))
         .collect::<Result<Vec<_>, _>>()?;
-    let md = markdown(&read(&sources)?);
+    let md = markdown(&read_seeds(&sources, &SeedFilter::parse(&args.seeds)?)?);
     match args.out {
         Some(path) => cilo::run::atomic::write_atomic(&path, md.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?,
