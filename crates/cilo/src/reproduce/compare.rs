@@ -5,15 +5,17 @@
 //! once their `episodes.csv` is kept: this module reads such files, groups their episodes into
 //! rows (a row is a label, a task and a method; a label names one source or several whose seeds
 //! are pooled), and tables each row's P with the same two-level bootstrap as `results.md`, and
-//! CILO's difference from every other row of its task with its interval.
+//! CILO's difference from every other row of its task with its interval. A [`SeedFilter`] keeps
+//! only some seeds of every source (seed 0 of a three-seed directory against a one-seed one).
 //!
 //! Every line is checked: the header, each field, episodes numbered 0, 1, ... within a seed,
 //! and P against the return. Within a file each task's P must be one affine map of the return
 //! (the run's expert and random references); across sources a task's map must agree, so that
-//! rows scored against different references are refused rather than compared.
+//! rows scored against different references are refused rather than compared. The references
+//! are checked over every line of a file, the seeds a filter leaves out included.
 
-use std::collections::BTreeMap;
-use std::ops::Range;
+use std::collections::{BTreeMap, BTreeSet};
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
@@ -150,19 +152,34 @@ pub enum CompareError {
         second_random: f64,
     },
     /// A `--seed` item that is not a seed or a non-empty range `A..B`.
-    #[error("`--seed {item}`: expected a seed S or a range A..B (seeds A to B-1) with A < B")]
+    #[error(
+        "`--seed {arg}`: item `{item}`: expected a seed S or a range A..B (seeds A to B-1) with \
+         A < B, items separated by commas"
+    )]
     BadSeed {
-        /// The item as given.
+        /// The argument as given.
+        arg: String,
+        /// The item at fault (empty for an empty item).
         item: String,
     },
     /// A `--seed` item that picks no seed of any source.
     #[error("`--seed {item}`: no source holds {what}; the sources hold seeds {present}")]
     SeedAbsent {
-        /// The item as given.
+        /// The item, trimmed.
         item: String,
         /// What it asked for (`seed 5`, `a seed from 3 to 4`).
         what: String,
         /// The seeds the sources hold.
+        present: String,
+    },
+    /// A label none of whose seeds `--seed` picks: its rows would vanish from the tables.
+    #[error("`--seed {filter}` picks none of label `{label}`'s seeds ({present})")]
+    LabelWithoutSeeds {
+        /// The filter's items, trimmed, joined by commas.
+        filter: String,
+        /// The label.
+        label: String,
+        /// The seeds its sources hold.
         present: String,
     },
     /// One row gets the same seed from two sources of its label (or twice from one).
@@ -220,8 +237,8 @@ impl Source {
 /// list of seeds and half-open ranges.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SeedFilter {
-    /// Each item as given and the seeds it picks; empty for every seed.
-    items: Vec<(String, Range<u64>)>,
+    /// Each item, trimmed, and the seeds it picks; empty for every seed.
+    items: Vec<(String, RangeInclusive<u64>)>,
 }
 
 impl SeedFilter {
@@ -230,29 +247,35 @@ impl SeedFilter {
         SeedFilter::default()
     }
 
-    /// The seeds of `items`, each a seed `S` or a range `A..B` (seeds A to B-1, A < B).
-    pub fn parse<S: AsRef<str>>(items: &[S]) -> Result<SeedFilter, CompareError> {
-        let items = items
-            .iter()
-            .map(|item| {
-                let item = item.as_ref();
+    /// The seeds of `args`, each a comma-separated list of items, each item a seed `S` or a
+    /// range `A..B` (seeds A to B-1, A < B).
+    pub fn parse<S: AsRef<str>>(args: &[S]) -> Result<SeedFilter, CompareError> {
+        let mut items = Vec::new();
+        for arg in args {
+            let arg = arg.as_ref();
+            for item in arg.split(',') {
+                let item = item.trim();
                 let bad = || CompareError::BadSeed {
+                    arg: arg.to_string(),
                     item: item.to_string(),
                 };
                 let number = |t: &str| t.trim().parse::<u64>().map_err(|_| bad());
                 let range = match item.split_once("..") {
-                    Some((a, b)) => number(a)?..number(b)?,
+                    Some((a, b)) => {
+                        let (a, b) = (number(a)?, number(b)?);
+                        if a >= b {
+                            return Err(bad());
+                        }
+                        a..=b - 1
+                    }
                     None => {
                         let s = number(item)?;
-                        s..s.checked_add(1).ok_or_else(bad)?
+                        s..=s
                     }
                 };
-                if range.is_empty() {
-                    return Err(bad());
-                }
-                Ok((item.to_string(), range))
-            })
-            .collect::<Result<_, _>>()?;
+                items.push((item.to_string(), range));
+            }
+        }
         Ok(SeedFilter { items })
     }
 
@@ -261,8 +284,19 @@ impl SeedFilter {
         self.items.is_empty() || self.items.iter().any(|(_, r)| r.contains(&seed))
     }
 
+    /// Whether it picks every seed.
+    pub fn is_all(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Its items as given (trimmed), joined by commas; empty for every seed.
+    pub fn describe(&self) -> String {
+        let items: Vec<&str> = self.items.iter().map(|(i, _)| i.as_str()).collect();
+        items.join(",")
+    }
+
     /// The first item that picks none of `present`, as the error that says so.
-    fn check(&self, present: &[u64]) -> Result<(), CompareError> {
+    fn check(&self, present: &BTreeSet<u64>) -> Result<(), CompareError> {
         let Some((item, range)) = self
             .items
             .iter()
@@ -270,22 +304,26 @@ impl SeedFilter {
         else {
             return Ok(());
         };
-        let what = if range.end - range.start == 1 {
-            format!("seed {}", range.start)
+        let what = if range.start() == range.end() {
+            format!("seed {}", range.start())
         } else {
-            format!("a seed from {} to {}", range.start, range.end - 1)
+            format!("a seed from {} to {}", range.start(), range.end())
         };
-        let present = present
-            .iter()
-            .map(u64::to_string)
-            .collect::<Vec<_>>()
-            .join(", ");
         Err(CompareError::SeedAbsent {
             item: item.clone(),
             what,
-            present,
+            present: list(present),
         })
     }
+}
+
+/// Seeds as a comma-separated list.
+fn list(seeds: &BTreeSet<u64>) -> String {
+    seeds
+        .iter()
+        .map(u64::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// One seed's episodes in a row.
@@ -552,6 +590,8 @@ pub struct Comparison {
     pub rows: Vec<Row>,
     /// Each task's references and the file they were read from.
     pub references: Vec<(String, References)>,
+    /// The `--seed` items the rows were picked with, joined by commas; empty for every seed.
+    pub seeds: String,
 }
 
 /// Whether two rows hold the same seeds with the same episodes: their start states and P.
@@ -586,7 +626,9 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
     // (label, task, method) -> seeds by seed
     let mut rows: BTreeMap<(String, String, String), BTreeMap<u64, SeedScores>> = BTreeMap::new();
     let mut method_order: Vec<String> = Vec::new();
-    let mut present: Vec<u64> = Vec::new();
+    // every seed the sources hold, and each label's
+    let mut present: BTreeSet<u64> = BTreeSet::new();
+    let mut of_label: BTreeMap<&str, BTreeSet<u64>> = BTreeMap::new();
     for src in sources {
         let file = src.file.display().to_string();
         let episodes = read_file(&src.file)?;
@@ -612,9 +654,8 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
         }
         for key in &episodes.order {
             let (task, method, seed) = key;
-            if !present.contains(seed) {
-                present.push(*seed);
-            }
+            present.insert(*seed);
+            of_label.entry(&src.label).or_default().insert(*seed);
             if !seeds.contains(*seed) {
                 continue;
             }
@@ -639,8 +680,17 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
             row.insert(*seed, scores);
         }
     }
-    present.sort_unstable();
     seeds.check(&present)?;
+    if let Some((label, held)) = of_label
+        .iter()
+        .find(|(_, held)| !held.iter().any(|s| seeds.contains(*s)))
+    {
+        return Err(CompareError::LabelWithoutSeeds {
+            filter: seeds.describe(),
+            label: label.to_string(),
+            present: list(held),
+        });
+    }
     let method_rank = |m: &str| -> (usize, usize) {
         let group = match m {
             "cilo" => 0,
@@ -691,6 +741,7 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
     Ok(Comparison {
         rows: out,
         references,
+        seeds: seeds.describe(),
     })
 }
 
@@ -772,8 +823,13 @@ fn row_name(r: &Row) -> String {
 /// The comparison as Markdown: one table of the rows, one of CILO against the others.
 pub fn markdown(c: &Comparison) -> String {
     let mut md = format!(
-        "# Rows compared from their episodes.csv\n\nEach row is one label's seeds of one task and method. P of a seed is the mean over its episodes; the row's P the mean +- std over its seeds. The 95% interval is the two-level bootstrap of `results.md` ({} draws, fixed seed): seeds with replacement, then each drawn seed's episodes.\n\n| task | label | method | seeds | P of each seed | P (mean +- std) | P, 95% interval | median episode P | episodes under P {} |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# Rows compared from their episodes.csv\n\nEach row is one label's seeds of one task and method. P of a seed is the mean over its episodes; the row's P the mean +- std over its seeds. The 95% interval is the two-level bootstrap of `results.md` ({} draws, fixed seed): seeds with replacement, then each drawn seed's episodes.{}\n\n| task | label | method | seeds | P of each seed | P (mean +- std) | P, 95% interval | median episode P | episodes under P {} |\n|---|---|---|---|---|---|---|---|---|\n",
         intervals::RESAMPLES,
+        if c.seeds.is_empty() {
+            String::new()
+        } else {
+            format!(" Only the seeds `--seed {}` picks are compared.", c.seeds)
+        },
         FAILED_BELOW
     );
     for r in &c.rows {
@@ -1056,11 +1112,13 @@ mod tests {
     fn a_seed_filter_keeps_only_its_seeds_of_every_source_and_refuses_what_picks_none() {
         let dir = tempfile::tempdir().unwrap();
         let agent = |seed| seed_lines("T", AGENT_METHOD, seed, 10 + seed, &[100.0, 99.0]);
+        // seed 1 before seed 0, and a task U that only seed 1 has
         let a = write(
             dir.path(),
             "a.csv",
-            &(seed_lines("T", "cilo", 0, 10, &[95.0, 96.0])
-                + &seed_lines("T", "cilo", 1, 11, &[97.0, 98.0])
+            &(seed_lines("T", "cilo", 1, 11, &[97.0, 98.0])
+                + &seed_lines("U", "cilo", 1, 11, &[50.0, 60.0])
+                + &seed_lines("T", "cilo", 0, 10, &[95.0, 96.0])
                 + &agent(0)
                 + &agent(1)),
         );
@@ -1070,68 +1128,102 @@ mod tests {
             &(seed_lines("T", "cilo", 0, 10, &[90.0, 91.0]) + &agent(0)),
         );
         let sources = [source("a", &a), source("b", &b)];
-        let rows = |c: &Comparison| -> Vec<(String, String, Vec<u64>)> {
+        let pick = |items: &[&str]| read_seeds(&sources, &SeedFilter::parse(items).unwrap());
+        let rows = |c: &Comparison| -> Vec<(String, String, String, Vec<u64>)> {
             c.rows
                 .iter()
                 .map(|r| {
                     let seeds = r.seeds.iter().map(|s| s.seed).collect();
-                    (r.label.clone(), r.method.clone(), seeds)
+                    (r.task.clone(), r.label.clone(), r.method.clone(), seeds)
                 })
                 .collect()
         };
-        let row = |l: &str, m: &str, seeds: &[u64]| (l.to_string(), m.to_string(), seeds.to_vec());
+        let row = |t: &str, l: &str, m: &str, seeds: &[u64]| {
+            (t.to_string(), l.to_string(), m.to_string(), seeds.to_vec())
+        };
         // every seed: the agent's rows differ (seeds 0 and 1 against seed 0), so both stay
-        let all = read_seeds(&sources, &SeedFilter::all()).unwrap();
-        assert_eq!(all, read(&sources).unwrap());
+        let all = read(&sources).unwrap();
         assert_eq!(
             rows(&all),
             [
-                row("a", "cilo", &[0, 1]),
-                row("b", "cilo", &[0]),
-                row("a", AGENT_METHOD, &[0, 1]),
-                row("b", AGENT_METHOD, &[0]),
+                row("T", "a", "cilo", &[0, 1]),
+                row("T", "b", "cilo", &[0]),
+                row("T", "a", AGENT_METHOD, &[0, 1]),
+                row("T", "b", AGENT_METHOD, &[0]),
+                row("U", "a", "cilo", &[1]),
             ]
         );
-        // seed 0 alone: the agent plays the same episodes under both labels, so one row
-        let zero = read_seeds(&sources, &SeedFilter::parse(&["0"]).unwrap()).unwrap();
+        assert!(all.seeds.is_empty() && !markdown(&all).contains("--seed"));
+        // seed 0 alone: the agent plays the same episodes under both labels, so one row, and
+        // U (only seed 1) is gone with its references
+        let zero = pick(&["0"]).unwrap();
         assert_eq!(
             rows(&zero),
             [
-                row("a", "cilo", &[0]),
-                row("b", "cilo", &[0]),
-                row("a", AGENT_METHOD, &[0]),
+                row("T", "a", "cilo", &[0]),
+                row("T", "b", "cilo", &[0]),
+                row("T", "a", AGENT_METHOD, &[0]),
             ]
         );
+        let tasks: Vec<&str> = zero.references.iter().map(|(t, _)| t.as_str()).collect();
+        assert_eq!(tasks, ["T"]);
         let d = differences(&zero);
+        assert_eq!(d.len(), 3);
         assert!(d.iter().all(|d| d.paired.is_some()), "{d:?}");
-        // a range and a list pick the same seeds
-        let range = SeedFilter::parse(&["1..2"]).unwrap();
-        let list = SeedFilter::parse(&["1"]).unwrap();
+        assert!(markdown(&zero).contains("Only the seeds `--seed 0` picks are compared."));
+        // a range, a spaced item and a list in two arguments pick the same (of `a` alone:
+        // `b` has no seed 1)
+        let pick_a = |items: &[&str]| {
+            read_seeds(&sources[..1], &SeedFilter::parse(items).unwrap())
+                .unwrap()
+                .rows
+        };
+        assert_eq!(pick_a(&["1..2"]), pick_a(&[" 1 "]));
+        assert_eq!(pick_a(&["1"]).len(), 3);
+        assert_eq!(pick_a(&["1"])[0].seeds[0].seed, 1);
         assert_eq!(
-            read_seeds(&sources, &range).unwrap().rows,
-            read_seeds(&sources, &list).unwrap().rows
+            pick(&["0,1"]).unwrap().rows,
+            pick(&["0", "1"]).unwrap().rows
         );
-        assert_eq!(
-            rows(&read_seeds(&sources, &list).unwrap())[0],
-            row("a", "cilo", &[1])
-        );
-        assert!((0..=3).all(|s| SeedFilter::parse(&["0", "2..4"]).unwrap().contains(s) == (s != 1)));
-        // items that are not seeds or ranges, and items that pick no seed of any source
-        for bad in ["x", "-1", "2..2", "3..1", "1..", "..2", ""] {
-            let e = SeedFilter::parse(&[bad]).unwrap_err().to_string();
-            assert!(
-                e.contains(&format!("`--seed {bad}`: expected a seed")),
-                "{e}"
-            );
+        assert_eq!(pick(&["0, 1"]).unwrap().rows, all.rows);
+        let filter = SeedFilter::parse(&["0", "2..4"]).unwrap();
+        assert!((0..=5).all(|s| filter.contains(s) == matches!(s, 0 | 2 | 3)));
+        assert_eq!(filter.describe(), "0,2..4");
+        let top = SeedFilter::parse(&[u64::MAX.to_string()]).unwrap();
+        assert!(top.contains(u64::MAX) && !top.contains(0) && !top.is_all());
+        // items that are not seeds or ranges, named with the argument they came in
+        for (arg, item) in [
+            ("x", "x"),
+            ("-1", "-1"),
+            ("2..2", "2..2"),
+            ("3..1", "3..1"),
+            ("1..", "1.."),
+            ("..2", "..2"),
+            ("", ""),
+            ("0,", ""),
+            ("0,x", "x"),
+        ] {
+            let e = SeedFilter::parse(&[arg]).unwrap_err().to_string();
+            let want = format!("`--seed {arg}`: item `{item}`: expected a seed");
+            assert!(e.starts_with(&want), "{e}");
         }
+        // items that pick no seed of any source
         for (item, what) in [("5", "seed 5"), ("2..4", "a seed from 2 to 3")] {
-            let filter = SeedFilter::parse(&["0", item]).unwrap();
-            let e = read_seeds(&sources, &filter).unwrap_err().to_string();
+            let e = pick(&["0", item]).unwrap_err().to_string();
             assert_eq!(
                 e,
                 format!("`--seed {item}`: no source holds {what}; the sources hold seeds 0, 1")
             );
         }
+        // a label none of whose seeds is picked would vanish: refused
+        let c = cilo_seed0(dir.path(), "c.csv", 10, &[90.0]);
+        let e = read_seeds(
+            &[source("a", &a), source("c", &c)],
+            &SeedFilter::parse(&["1"]).unwrap(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(e, "`--seed 1` picks none of label `c`'s seeds (0)");
     }
 
     #[test]

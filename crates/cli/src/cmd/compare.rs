@@ -17,7 +17,7 @@ pub struct Args {
     /// Compare only these seeds of every source: a seed `S` or a range `A..B` (seeds A to B-1),
     /// repeated or comma-separated (`--seed 0`, `--seed 0,2`, `--seed 1..3`). Unlike
     /// `reproduce --seeds N`, a number here is a seed, not a count. Every seed when absent.
-    #[arg(long = "seed", value_name = "S|A..B", value_delimiter = ',')]
+    #[arg(long = "seed", value_name = "SEEDS")]
     seeds: Vec<String>,
     /// Write the Markdown here (whole, by rename) instead of printing it.
     #[arg(long)]
