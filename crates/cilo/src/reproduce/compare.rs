@@ -284,11 +284,6 @@ impl SeedFilter {
         self.items.is_empty() || self.items.iter().any(|(_, r)| r.contains(&seed))
     }
 
-    /// Whether it picks every seed.
-    pub fn is_all(&self) -> bool {
-        self.items.is_empty()
-    }
-
     /// Its items as given (trimmed), joined by commas; empty for every seed.
     pub fn describe(&self) -> String {
         let items: Vec<&str> = self.items.iter().map(|(i, _)| i.as_str()).collect();
@@ -626,8 +621,7 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
     // (label, task, method) -> seeds by seed
     let mut rows: BTreeMap<(String, String, String), BTreeMap<u64, SeedScores>> = BTreeMap::new();
     let mut method_order: Vec<String> = Vec::new();
-    // every seed the sources hold, and each label's
-    let mut present: BTreeSet<u64> = BTreeSet::new();
+    // the seeds each label's sources hold
     let mut of_label: BTreeMap<&str, BTreeSet<u64>> = BTreeMap::new();
     for src in sources {
         let file = src.file.display().to_string();
@@ -654,7 +648,6 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
         }
         for key in &episodes.order {
             let (task, method, seed) = key;
-            present.insert(*seed);
             of_label.entry(&src.label).or_default().insert(*seed);
             if !seeds.contains(*seed) {
                 continue;
@@ -680,7 +673,7 @@ pub fn read_seeds(sources: &[Source], seeds: &SeedFilter) -> Result<Comparison, 
             row.insert(*seed, scores);
         }
     }
-    seeds.check(&present)?;
+    seeds.check(&of_label.values().flatten().copied().collect())?;
     if let Some((label, held)) = of_label
         .iter()
         .find(|(_, held)| !held.iter().any(|s| seeds.contains(*s)))
@@ -1190,7 +1183,7 @@ mod tests {
         assert!((0..=5).all(|s| filter.contains(s) == matches!(s, 0 | 2 | 3)));
         assert_eq!(filter.describe(), "0,2..4");
         let top = SeedFilter::parse(&[u64::MAX.to_string()]).unwrap();
-        assert!(top.contains(u64::MAX) && !top.contains(0) && !top.is_all());
+        assert!(top.contains(u64::MAX) && !top.contains(0) && !top.describe().is_empty());
         // items that are not seeds or ranges, named with the argument they came in
         for (arg, item) in [
             ("x", "x"),
