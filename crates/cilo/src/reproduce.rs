@@ -6,6 +6,8 @@
 //! DIR/runs/TASK/METHOD/seedS/        one run directory each (see `cilo train`)
 //! DIR/results.csv, DIR/results.md    per task and method: P and AER over seeds, and more
 //! DIR/curves.png                     P over iterations, one panel per task, one curve per method
+//! DIR/episodes.csv                   every seed's evaluation episodes, for `cilo compare`
+//! DIR/expert-agents.csv              the expert agents on the same episodes (`--expert-agents`)
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -27,6 +29,7 @@ pub mod compare;
 pub mod episodes_file;
 pub mod expert_agents;
 pub mod intervals;
+pub mod keep;
 pub mod snapshot_rows;
 use episodes_file::SeedEpisodes;
 use expert_agents::{AgentRow, ExpertAgent};

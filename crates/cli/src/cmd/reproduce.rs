@@ -63,12 +63,18 @@ pub struct Args {
     /// Directory with the agents that recorded the expert sets (`../shared/experts`): each
     /// task's agent, found by the expert file's name (`presets/expert-agents.toml`), plays every
     /// seed's evaluation episodes, and `results.md` and `expert-agents.csv` show what it scores
-    /// on the start states the methods were scored on. At most 50 `--episodes`.
+    /// on the start states the methods were scored on.
     #[arg(long, value_name = "DIR")]
     expert_agents: Option<PathBuf>,
     /// Output directory (re-running skips finished runs and resumes interrupted ones).
     #[arg(long)]
     out: PathBuf,
+    /// Also keep the table files under this name once they are written, each whole by rename:
+    /// `PREFIX.md`, `PREFIX.csv`, `PREFIX-episodes.csv`, `PREFIX-expert-agents.csv` (when
+    /// `--expert-agents` gave one) and `PREFIX-curves.png`, e.g. `--keep-as
+    /// docs/results/hopper-2026-12-24`. The directory must exist; files there are replaced.
+    #[arg(long, value_name = "PREFIX")]
+    keep_as: Option<PathBuf>,
 }
 
 /// Runs `cilo reproduce`.
@@ -86,6 +92,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
+    if let Some(prefix) = &args.keep_as {
+        // Refused before anything is trained rather than after hours of it.
+        cilo::reproduce::keep::check_prefix(prefix)?;
+    }
     super::init_threads(threads)?;
     let threads = threads.unwrap_or_else(rayon::current_num_threads);
     let experts = args
@@ -131,6 +141,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.out.join("results.csv").display(),
         args.out.join("curves.png").display()
     );
+    if let Some(prefix) = &args.keep_as {
+        let kept = cilo::reproduce::keep::keep(&args.out, prefix)?;
+        let names: Vec<String> = kept.iter().map(|p| p.display().to_string()).collect();
+        eprintln!("kept as {}", names.join(", "));
+    }
     Ok(())
 }
 
