@@ -529,7 +529,8 @@ pub struct Config {
     pub iterations: usize,
     /// Agent episodes rolled out per iteration (step 4).
     pub rollout_episodes: usize,
-    /// Episodes of `cilo eval`.
+    /// Episodes that `cilo eval` and `cilo demo` play when not told (`cilo eval --episodes`);
+    /// `cilo reproduce` plays its own `--episodes`, the same for every run it tables.
     pub eval_episodes: usize,
     /// Fresh episodes that check a new best checkpoint (0, the default: the best checkpoint is
     /// the iteration with the best rollout P, as SPEC.md has it). With N > 0, an iteration whose

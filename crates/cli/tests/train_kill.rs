@@ -231,12 +231,16 @@ fn a_resumed_run_can_be_extended_and_change_how_it_continues_but_not_what_it_is(
 
 /// `cilo eval --episode-seed N` plays the episodes from environment seed N on and says so; by
 /// default they start from the run's seed + 2^40; `--labels` rolls nothing out and refuses it.
+/// Without `--episodes` it plays the run's own `eval_episodes`.
 #[test]
 fn eval_names_the_seed_of_its_episodes_and_takes_another() {
     let tmp = tempfile::tempdir().unwrap();
     let expert = demo_expert_file(tmp.path());
     let dir = tmp.path().join("run");
-    let out = train_for(&expert, &dir, 1).output().unwrap();
+    let out = train_for(&expert, &dir, 1)
+        .args(["--set", "eval_episodes=2"])
+        .output()
+        .unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -277,4 +281,17 @@ fn eval_names_the_seed_of_its_episodes_and_takes_another() {
     assert!(e.contains("--episode-seed"), "{e}");
     let e = eval(&["--episode-seed", "seven"]).unwrap_err();
     assert!(e.contains("--episode-seed") && e.contains("seven"), "{e}");
+    let out = Command::new(env!("CARGO_BIN_EXE_cilo"))
+        .arg("eval")
+        .arg(&dir)
+        .args(["--threads", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let own: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(own["episodes"], 2, "the run's eval_episodes");
 }

@@ -171,8 +171,9 @@ fn policy_targets(
 }
 
 /// pi's Adam learning rate at iteration `it` of `iterations`: `lr` throughout, or with
-/// `lr_final > 0` a geometric fall from `lr` at iteration 0 to `lr_final` at the last one (held
-/// there past it, when a run is extended without a new `--iterations`).
+/// `lr_final > 0` a geometric fall from `lr` at iteration 0 to `lr_final` at the last one
+/// (`iterations` is the run's count now: an extended run's fall is recomputed over its new
+/// count; an `it` past the last, which no run reaches, is held at `lr_final`).
 pub fn policy_lr(pi: &PolicyConfig, it: usize, iterations: usize) -> f64 {
     if pi.lr_final <= 0.0 || iterations < 2 {
         return pi.lr;

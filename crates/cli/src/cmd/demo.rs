@@ -58,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .with_context(|| format!("running the demo in {}", dir.display()))?;
     report.finish();
-    let e = cilo::algo::evaluate(&dir, "best", 50, threads)?;
+    let e = cilo::algo::evaluate(&dir, "best", trainer.cfg.eval_episodes, threads)?;
     if json {
         println!(
             "{}",
@@ -69,8 +69,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "best checkpoint (iteration {}), 50 fresh episodes: P {:.3} +- {:.3}, AER {:.1} +- {:.1} (expert {:.1}, random {:.1})",
-            e.iteration, e.p_mean, e.p_std, e.aer_mean, e.aer_std, e.references.expert, e.references.random
+            "best checkpoint (iteration {}), {} fresh episodes: P {:.3} +- {:.3}, AER {:.1} +- {:.1} (expert {:.1}, random {:.1})",
+            e.iteration, e.episodes, e.p_mean, e.p_std, e.aer_mean, e.aer_std, e.references.expert, e.references.random
         );
         println!(
             "curves: {}   metrics: {}   TensorBoard: tensorboard --logdir {}",

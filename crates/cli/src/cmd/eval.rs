@@ -9,9 +9,9 @@ use serde_json::json;
 pub struct Args {
     /// The run directory.
     dir: PathBuf,
-    /// Episodes to roll out.
-    #[arg(long, default_value_t = 50)]
-    episodes: usize,
+    /// Episodes to roll out (default: the run's `eval_episodes`, 50 in every preset).
+    #[arg(long)]
+    episodes: Option<usize>,
     /// The environment seed of the first episode (episode k of the first 50 starts from seed
     /// N + k). Default: the run's seed + 2^40, the episodes `cilo reproduce` scores; runs with
     /// neighbouring seeds then share all but one start state. N = 2^40 + seed x 2^20 gives each
@@ -119,10 +119,14 @@ fn outside(args: &Args, spec: &str, episodes: cilo::algo::Episodes) -> anyhow::R
 /// Runs `cilo eval`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     super::init_threads(args.threads)?;
-    anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1");
     if args.labels {
         return labels(&args);
     }
+    let count = match args.episodes {
+        Some(n) => n,
+        None => cilo::algo::trainer::read_run_config(&args.dir)?.eval_episodes,
+    };
+    anyhow::ensure!(count >= 1, "--episodes must be at least 1");
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let precision = match args.precision.as_str() {
         "f32" => None,
@@ -142,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--snapshots must be at least 1 (the number of the run's best iterations that act together)"
     );
     let episodes = cilo::algo::Episodes {
-        count: args.episodes,
+        count,
         first_seed: args.episode_seed,
     };
     if let Some(spec) = &args.policy {

@@ -57,7 +57,8 @@ pub struct Args {
     /// Extend finished runs to more iterations: a run whose settings differ from the plan's
     /// only in fewer iterations is resumed to the plan's count (as `cilo train --resume DIR
     /// --iterations N` would) instead of refused. An extended run is not a fresh run of that
-    /// length (the greedy tail follows the count), and `results.md` lists it.
+    /// length (the greedy tail and a falling `pi.lr_final` follow the count), and `results.md`
+    /// lists it.
     #[arg(long, conflicts_with = "table_only")]
     extend: bool,
     /// Directory with the agents that recorded the expert sets (`../shared/experts`): each
@@ -72,7 +73,8 @@ pub struct Args {
     /// Also keep the table files under this name once they are written, each whole by rename:
     /// `PREFIX.md`, `PREFIX.csv`, `PREFIX-episodes.csv`, `PREFIX-expert-agents.csv` (when
     /// `--expert-agents` gave one) and `PREFIX-curves.png`, e.g. `--keep-as
-    /// docs/results/hopper-2026-12-24`. The directory must exist; files there are replaced.
+    /// docs/results/hopper-2026-12-24`. The directory must exist, and a name ending in `.md`,
+    /// `.csv` or `.png` is refused; files there are replaced.
     #[arg(long, value_name = "PREFIX")]
     keep_as: Option<PathBuf>,
 }

@@ -22,8 +22,9 @@ pub struct Args {
     /// Preset: `paper` (the seed's Table 2), `scripts` (the authors' shell scripts), `states`
     /// (`paper` plus the options measured to help when the simulator can be set to a state),
     /// `recovery` (`states` plus recovery labels for pi) or `refine` (`recovery` plus labels
-    /// refined through the simulator on Hopper and Swimmer, and with an effort term on Ant, and
-    /// `selection_episodes=50`).
+    /// refined through the simulator on Hopper, Swimmer, Ant (with an effort term) and
+    /// HalfCheetah, `selection_episodes=50`, and each task's other measured options: see
+    /// `crates/cilo/presets/refine.toml`).
     #[arg(long, default_value = "paper", conflicts_with = "resume")]
     preset: String,
     /// A TOML file merged over the preset.
