@@ -108,7 +108,9 @@ pub struct Progress {
     /// Best mean P so far, and the iteration that reached it. With `selection_episodes`, the P
     /// is over that iteration's rollout and its fresh episodes together.
     pub best_p: Option<(f64, usize)>,
-    /// Environment steps so far (random pool, bursts from the expert's states and replays included).
+    /// Environment steps so far: the random pool, the rollouts, and the steps of the options
+    /// that take them (bursts from the expert's states, replays, recovery walks, label searches,
+    /// self-imitation episodes); not those of the diagnostics or of `selection_episodes`.
     pub env_steps: u64,
     /// With `snapshots` = K: the rollout P and iteration of the (at most) K iterations with the
     /// highest rollout P so far, highest first (ties: the earlier first), whose policies are

@@ -33,10 +33,10 @@ pub struct Args {
     #[arg(long)]
     zero_pad: bool,
     /// Write the paper's layout (`starts`, `expert`/`random`, `std`) instead of the experts
-    /// layout (`episode_starts`, `rewards`, `terminals`, `episode_returns`).
+    /// layout (`episode_starts`); the rewards, terminals and returns are stored in either.
     #[arg(long)]
     paper_layout: bool,
-    /// Store states and actions as float32 (default float64).
+    /// Store states, next states, actions and rewards as float32 (default float64).
     #[arg(long)]
     f32: bool,
     /// Worker threads (default: all cores).
