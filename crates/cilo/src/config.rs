@@ -529,8 +529,9 @@ pub struct Config {
     pub iterations: usize,
     /// Agent episodes rolled out per iteration (step 4).
     pub rollout_episodes: usize,
-    /// Episodes that `cilo eval` and `cilo demo` play when not told (`cilo eval --episodes`);
-    /// `cilo reproduce` plays its own `--episodes`, the same for every run it tables.
+    /// Episodes that `cilo eval` plays when not told otherwise (`--episodes`), and that `cilo
+    /// demo` plays; `cilo reproduce` plays its own `--episodes`, the same for every run it
+    /// tables, and does not write it here.
     pub eval_episodes: usize,
     /// Fresh episodes that check a new best checkpoint (0, the default: the best checkpoint is
     /// the iteration with the best rollout P, as SPEC.md has it). With N > 0, an iteration whose

@@ -11,6 +11,8 @@
 //! DIR/curves.png          ->  PREFIX-curves.png
 //! ```
 
+use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
@@ -30,7 +32,7 @@ const FILES: [(&str, &str, bool); 5] = [
 /// Why the table files could not be kept.
 #[derive(Debug, Error)]
 pub enum KeepError {
-    /// The prefix cannot name files.
+    /// The prefix cannot name the kept files.
     #[error("--keep-as {prefix}: {expected}")]
     Prefix {
         /// The prefix as given.
@@ -44,63 +46,135 @@ pub enum KeepError {
         /// The missing file.
         path: String,
     },
-    /// A file could not be read, written or removed.
-    #[error("{path}: {action}: {message}")]
+    /// A file could not be read, written, renamed or removed.
+    #[error("{path}: {action}: {source}{replaced}")]
     Io {
         /// The file.
         path: String,
         /// What was being done.
         action: &'static str,
-        /// The system's message.
-        message: String,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+        /// The kept files already replaced when it failed (empty, or a sentence naming them).
+        replaced: String,
     },
 }
 
-/// Checks that `prefix` can name the kept files before anything is trained: it has a file name
-/// with no table extension of its own, and its directory exists.
-pub fn check_prefix(prefix: &Path) -> Result<(), KeepError> {
-    let fail = |expected: &str| KeepError::Prefix {
+/// Where the kept files go: the directory and the name the suffixes are added to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Target {
+    /// The directory that receives the files.
+    pub dir: PathBuf,
+    /// The common name, e.g. `hopper-2026-12-24`.
+    pub name: String,
+}
+
+impl Target {
+    /// The kept file with `suffix`.
+    fn file(&self, suffix: &str) -> PathBuf {
+        self.dir.join(format!("{}{suffix}", self.name))
+    }
+}
+
+/// Checks, before anything is trained, that `prefix` can name the kept files of the
+/// reproduction in `out`: it ends in a UTF-8 file name that is not a directory and has no table
+/// extension of its own, its directory exists, can be written to, and is not `out` itself
+/// (where a kept file could overwrite a table file before it is copied).
+pub fn check_prefix(prefix: &Path, out: &Path) -> Result<Target, KeepError> {
+    let fail = |expected: String| KeepError::Prefix {
         prefix: prefix.display().to_string(),
-        expected: expected.to_string(),
+        expected,
     };
-    let name = prefix.file_name().and_then(|n| n.to_str()).ok_or_else(|| {
-        fail("expected a path ending in a file name, e.g. docs/results/hopper-2026-12-24")
-    })?;
+    let raw = prefix.as_os_str().to_string_lossy();
+    let example = "e.g. docs/results/hopper-2026-12-24";
+    if raw.ends_with(std::path::is_separator) || raw.ends_with("/.") || raw == "." {
+        return Err(fail(format!(
+            "expected a path ending in a file name, not a directory, {example}"
+        )));
+    }
+    let name = match prefix.file_name() {
+        None => {
+            return Err(fail(format!(
+                "expected a path ending in a file name, {example}"
+            )))
+        }
+        Some(n) => n
+            .to_str()
+            .ok_or_else(|| fail("expected a file name in UTF-8".to_string()))?
+            .to_string(),
+    };
+    let lower = name.to_ascii_lowercase();
     if [".md", ".csv", ".png"]
         .iter()
-        .any(|ext| name.ends_with(ext))
+        .any(|ext| lower.ends_with(ext))
     {
         return Err(fail(
-            "expected the name without an extension: .md, .csv, -episodes.csv, -expert-agents.csv and -curves.png are added to it",
+            "expected the name without an extension: .md, .csv, -episodes.csv, -expert-agents.csv and -curves.png are added to it".to_string(),
         ));
     }
+    if prefix.is_dir() {
+        return Err(fail(format!(
+            "this is a directory; expected a file name inside it, {example}"
+        )));
+    }
     let dir = match prefix.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
     };
     if !dir.is_dir() {
-        return Err(fail(&format!(
+        return Err(fail(format!(
             "expected the directory {} to exist",
             dir.display()
         )));
     }
-    Ok(())
+    if let (Ok(a), Ok(b)) = (dir.canonicalize(), out.canonicalize()) {
+        if a == b {
+            return Err(fail(format!(
+                "expected a directory other than the reproduction's own ({})",
+                out.display()
+            )));
+        }
+    }
+    let target = Target { dir, name };
+    for (_, suffix, _) in FILES {
+        let file = target.file(suffix);
+        if file.is_dir() {
+            return Err(fail(format!(
+                "{} is a directory; expected a file or nothing there",
+                file.display()
+            )));
+        }
+    }
+    // Written to and removed now, so that a directory that cannot be written to is refused
+    // before the training rather than after it.
+    let probe = target.dir.join(format!(
+        ".{}.keep-probe.{}",
+        target.name,
+        std::process::id()
+    ));
+    fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(|e| {
+            fail(format!(
+                "expected a directory that can be written to: {}: {e}",
+                target.dir.display()
+            ))
+        })?;
+    let _ = fs::remove_file(&probe);
+    Ok(target)
 }
 
-/// The file `prefix` + `suffix`.
-fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {
-    let mut name = prefix.as_os_str().to_owned();
-    name.push(suffix);
-    PathBuf::from(name)
-}
-
-/// Copies the table files of the reproduction in `dir` to `prefix` + each file's suffix
-/// ([`FILES`]), each whole by rename, and returns the files written. Every file a reproduction
-/// always writes must be there, or nothing is copied. Where the reproduction has no
-/// `expert-agents.csv`, one left at the prefix by an earlier keep is removed, since it would
-/// not match the new table.
+/// Copies the table files of the reproduction in `dir` to `prefix` + each file's suffix (see
+/// the module's table) and returns the files written. Every file a reproduction always writes
+/// must be there, or nothing is copied. All of them are written to temporary files first and
+/// renamed into place only once every one is written, so a failure while writing leaves the
+/// kept files as they were. Where the reproduction has no `expert-agents.csv`, one left at the
+/// prefix by an earlier keep is removed, since it would not match the new table.
 pub fn keep(dir: &Path, prefix: &Path) -> Result<Vec<PathBuf>, KeepError> {
-    check_prefix(prefix)?;
+    let target = check_prefix(prefix, dir)?;
     for (name, _, always) in FILES {
         let from = dir.join(name);
         if always && !from.is_file() {
@@ -109,27 +183,85 @@ pub fn keep(dir: &Path, prefix: &Path) -> Result<Vec<PathBuf>, KeepError> {
             });
         }
     }
-    let mut written = Vec::new();
-    for (name, suffix, _) in FILES {
-        let from = dir.join(name);
-        let to = with_suffix(prefix, suffix);
-        let io = |action: &'static str, path: &Path| {
-            let path = path.display().to_string();
-            move |e: std::io::Error| KeepError::Io {
-                path,
-                action,
-                message: e.to_string(),
-            }
+    let io = |action: &'static str, path: &Path, replaced: &[PathBuf]| {
+        let path = path.display().to_string();
+        let replaced = if replaced.is_empty() {
+            String::new()
+        } else {
+            let names: Vec<String> = replaced.iter().map(|p| p.display().to_string()).collect();
+            format!(" (already replaced: {})", names.join(", "))
         };
+        move |source: std::io::Error| KeepError::Io {
+            path,
+            action,
+            source,
+            replaced,
+        }
+    };
+    // (temporary file, kept file) of every file the reproduction has; `None`: remove the kept one.
+    let mut staged: Vec<(Option<PathBuf>, PathBuf)> = Vec::new();
+    let stage = |from: &Path, to: &Path| -> Result<PathBuf, KeepError> {
+        let bytes = fs::read(from).map_err(io("reading", from, &[]))?;
+        let tmp = target.dir.join(format!(
+            ".{}.keep.{}.tmp",
+            to.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            std::process::id()
+        ));
+        let mut f =
+            fs::File::create(&tmp).map_err(io("creating a temporary file beside it", to, &[]))?;
+        f.write_all(&bytes).and_then(|()| f.sync_all()).map_err(io(
+            "writing a temporary file beside it",
+            to,
+            &[],
+        ))?;
+        Ok(tmp)
+    };
+    let mut result = Ok(());
+    for (name, suffix, _) in FILES {
+        let (from, to) = (dir.join(name), target.file(suffix));
         if !from.is_file() {
-            if to.exists() {
-                std::fs::remove_file(&to).map_err(io("removing a stale copy", &to))?;
-            }
+            staged.push((None, to));
             continue;
         }
-        let bytes = std::fs::read(&from).map_err(io("reading", &from))?;
-        crate::run::atomic::write_atomic(&to, &bytes).map_err(io("writing", &to))?;
-        written.push(to);
+        match stage(&from, &to) {
+            Ok(tmp) => staged.push((Some(tmp), to)),
+            Err(e) => {
+                result = Err(e);
+                break;
+            }
+        }
+    }
+    if let Err(e) = result {
+        for tmp in staged.into_iter().filter_map(|(tmp, _)| tmp) {
+            let _ = fs::remove_file(tmp);
+        }
+        return Err(e);
+    }
+    let mut written = Vec::new();
+    let mut pending = staged.into_iter();
+    while let Some((tmp, to)) = pending.next() {
+        let done = match &tmp {
+            Some(tmp) => fs::rename(tmp, &to).map_err(io(
+                "renaming the temporary file into place",
+                &to,
+                &written,
+            )),
+            None if to.exists() => {
+                fs::remove_file(&to).map_err(io("removing a stale copy", &to, &written))
+            }
+            None => Ok(()),
+        };
+        if let Err(e) = done {
+            let left = tmp.into_iter().chain(pending.filter_map(|(t, _)| t));
+            for t in left {
+                let _ = fs::remove_file(t);
+            }
+            return Err(e);
+        }
+        if tmp.is_some() {
+            written.push(to);
+        }
     }
     Ok(written)
 }
@@ -152,11 +284,21 @@ mod tests {
         (root, dir, kept)
     }
 
+    fn names_in(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
     #[test]
     fn the_table_files_are_copied_under_the_prefix_and_a_stale_agents_table_goes() {
         let (_root, dir, kept) = tree();
         let prefix = kept.join("hc-2026-12-24");
-        std::fs::write(with_suffix(&prefix, "-expert-agents.csv"), "old agents").unwrap();
+        let agents = kept.join("hc-2026-12-24-expert-agents.csv");
+        std::fs::write(&agents, "old agents").unwrap();
         let written = keep(&dir, &prefix).unwrap();
         let names: Vec<String> = written
             .iter()
@@ -175,15 +317,17 @@ mod tests {
             std::fs::read_to_string(kept.join("hc-2026-12-24-episodes.csv")).unwrap(),
             "contents of episodes.csv"
         );
-        assert!(!with_suffix(&prefix, "-expert-agents.csv").exists());
+        assert!(!agents.exists());
+        // No temporary file or probe is left behind.
+        assert_eq!(names_in(&kept).len(), 4, "{:?}", names_in(&kept));
         // With an agents table it is kept too.
         std::fs::write(dir.join(expert_agents::CSV_FILE), "agents").unwrap();
         let written = keep(&dir, &prefix).unwrap();
         assert_eq!(written.len(), 5);
-        assert_eq!(
-            std::fs::read_to_string(kept.join("hc-2026-12-24-expert-agents.csv")).unwrap(),
-            "agents"
-        );
+        assert_eq!(std::fs::read_to_string(&agents).unwrap(), "agents");
+        // A relative prefix without a directory names files in the working directory's terms.
+        let t = check_prefix(Path::new("bare-name"), &dir).unwrap();
+        assert_eq!(t.file(".md"), Path::new("./bare-name.md"));
     }
 
     #[test]
@@ -192,15 +336,28 @@ mod tests {
         std::fs::remove_file(dir.join("curves.png")).unwrap();
         let e = keep(&dir, &kept.join("x")).unwrap_err().to_string();
         assert!(e.contains("curves.png") && e.contains("not found"), "{e}");
-        assert_eq!(std::fs::read_dir(&kept).unwrap().count(), 0);
+        assert!(names_in(&kept).is_empty(), "{:?}", names_in(&kept));
+        std::fs::write(dir.join("curves.png"), "png").unwrap();
+        std::fs::create_dir(kept.join("taken-curves.png")).unwrap();
+        let kept_s = kept.display().to_string();
         for (bad, says) in [
             (kept.join("x.md"), "without an extension"),
+            (kept.join("x.CSV"), "without an extension"),
             (kept.join("no-such-dir").join("x"), "to exist"),
+            (PathBuf::from(format!("{kept_s}/")), "not a directory"),
+            (PathBuf::from(format!("{kept_s}/.")), "not a directory"),
+            (kept.clone(), "this is a directory"),
             (PathBuf::from("/"), "file name"),
+            (dir.join("episodes"), "the reproduction's own"),
+            (kept.join("taken"), "is a directory"),
         ] {
-            let e = check_prefix(&bad).unwrap_err().to_string();
+            let e = check_prefix(&bad, &dir).unwrap_err().to_string();
             assert!(e.contains("--keep-as") && e.contains(says), "{bad:?}: {e}");
         }
-        check_prefix(Path::new("bare-name")).unwrap();
+        // The reproduction's own table is untouched by the refusals.
+        assert_eq!(
+            std::fs::read_to_string(dir.join("episodes.csv")).unwrap(),
+            "contents of episodes.csv"
+        );
     }
 }

@@ -96,7 +96,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     if let Some(prefix) = &args.keep_as {
         // Refused before anything is trained rather than after hours of it.
-        cilo::reproduce::keep::check_prefix(prefix)?;
+        cilo::reproduce::keep::check_prefix(prefix, &args.out)?;
     }
     super::init_threads(threads)?;
     let threads = threads.unwrap_or_else(rayon::current_num_threads);
