@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use cilo::algo::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, label_report, Episodes, Trainer,
-    EVAL_SEED_OFFSET,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_scaled, evaluate_snapshots, label_report,
+    Episodes, Trainer, EVAL_SEED_OFFSET,
 };
 use cilo::config::{Config, SigmaSource};
 use cilo::data::{collect_random, Dataset};
@@ -37,6 +37,22 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     // reward's terms, which add up to it; the size of pi's actions next to the expert's.
     let e = evaluate(&tmp.path().join("cilo"), "best", 20, 2).unwrap();
     assert_eq!(e.returns.len(), 20);
+    // pi's actions scaled before the clip (`cilo eval --action-scale`): 1.0 is the policy as
+    // trained, to the last bit; another scale plays other actions (the demo's returns are 1000
+    // either way, so the actions tell); no scale at or under zero.
+    let dir = tmp.path().join("cilo");
+    let same = evaluate_scaled(&dir, "best", 20, 2, None, 1.0).unwrap();
+    assert_eq!(
+        (&same.returns, &same.action_rms, same.action_scale),
+        (&e.returns, &e.action_rms, 1.0)
+    );
+    let half = evaluate_scaled(&dir, "best", 20, 2, None, 0.5).unwrap();
+    assert_eq!(half.action_scale, 0.5);
+    assert_ne!(half.action_rms, e.action_rms);
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let err = evaluate_scaled(&dir, "best", 20, 2, None, bad).unwrap_err();
+        assert!(err.to_string().contains("action scale"), "{err}");
+    }
     let mean = e.returns.iter().sum::<f64>() / 20.0;
     assert!(
         (mean - e.aer_mean).abs() < 1e-9,

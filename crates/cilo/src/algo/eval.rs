@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::episode_parts::{episode_parts, EpisodePart};
-use super::rollout::rollout;
+use super::rollout::{rollout, RolloutError};
 use super::state;
 use super::state_distance;
 use super::steps::{mean_std, performance};
@@ -132,6 +132,9 @@ pub struct Evaluation {
     /// counts each of its networks, as does each member run of an ensemble (where a run
     /// weighs as one whatever its networks).
     pub networks: usize,
+    /// The factor pi's actions were multiplied by before the clip ([`evaluate_scaled`]): 1.0
+    /// for the policy as trained.
+    pub action_scale: f64,
 }
 
 /// One other run of an ensemble that [`evaluate_ensemble`] evaluated.
@@ -302,7 +305,27 @@ pub fn evaluate_at(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    evaluate_with(dir, which, &[], episodes.into(), threads, precision)
+    evaluate_with(dir, which, &[], episodes.into(), threads, precision, 1.0)
+}
+
+/// [`evaluate_at`] with pi's actions multiplied by `scale` before they are clipped to the
+/// action box: a diagnostic, not the trained policy. Where pi's actions are a little smaller
+/// than the expert's, it tells whether their size is what holds the return back (a scale of
+/// 1.0 is [`evaluate_at`] itself). `scale` must be finite and above zero.
+pub fn evaluate_scaled(
+    dir: &Path,
+    which: &str,
+    episodes: impl Into<Episodes>,
+    threads: usize,
+    precision: Option<Precision>,
+    scale: f64,
+) -> Result<Evaluation, TrainError> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(TrainError::Argument(format!(
+            "the action scale must be a finite number above 0, not {scale}"
+        )));
+    }
+    evaluate_with(dir, which, &[], episodes.into(), threads, precision, scale)
 }
 
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the
@@ -320,7 +343,7 @@ pub fn evaluate_ensemble(
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
     let members: Vec<(&Path, &str)> = members.iter().map(|&m| (m, which)).collect();
-    evaluate_with(dir, which, &members, episodes.into(), threads, None)
+    evaluate_with(dir, which, &members, episodes.into(), threads, None, 1.0)
 }
 
 /// [`evaluate`] of the snapshots of the run in `dir` (kept with `snapshots = K` in its settings)
@@ -337,7 +360,15 @@ pub fn evaluate_snapshots(
 ) -> Result<Evaluation, TrainError> {
     let names = snapshot_names(dir, k)?;
     let members: Vec<(&Path, &str)> = names[1..].iter().map(|n| (dir, n.as_str())).collect();
-    evaluate_with(dir, &names[0], &members, episodes.into(), threads, None)
+    evaluate_with(
+        dir,
+        &names[0],
+        &members,
+        episodes.into(),
+        threads,
+        None,
+        1.0,
+    )
 }
 
 /// The checkpoint names (`top/iter-NNNN`) of the `k` snapshots with the highest rollout P of the
@@ -498,6 +529,7 @@ fn evaluate_with(
     episodes: Episodes,
     threads: usize,
     precision: Option<Precision>,
+    scale: f64,
 ) -> Result<Evaluation, TrainError> {
     debug_assert!(members.is_empty() || precision.is_none());
     let (cfg, expert, _, refs) = open_run(dir)?;
@@ -536,30 +568,38 @@ fn evaluate_with(
         infos.push(info);
     }
     let networks = runs.iter().map(Vec::len).sum::<usize>();
+    let mut act = |obs: &[f64]| -> Result<Vec<f64>, RolloutError> {
+        if networks > 1 {
+            return Ok(runs_actions(&mut runs, obs, &low, &high)?);
+        }
+        let x = norm.apply_f64(obs);
+        match fast.as_mut() {
+            None => Ok(runs[0][0]
+                .pi
+                .predict(&x)?
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect()),
+            Some(f) => {
+                let mut out = Vec::with_capacity(x.len() / d * a);
+                for row in x.chunks_exact(d) {
+                    out.extend(f.predict(row)?.iter().map(|&v| f64::from(v)));
+                }
+                Ok(out)
+            }
+        }
+    };
+    // `scale` multiplies the actions before the rollout clips them to the box.
     let eps = rollout(
         &mut venv,
         episodes,
         first_seed,
         |obs, _| {
-            if networks > 1 {
-                return Ok(runs_actions(&mut runs, obs, &low, &high)?);
+            let mut out = act(obs)?;
+            if scale != 1.0 {
+                out.iter_mut().for_each(|v| *v *= scale);
             }
-            let x = norm.apply_f64(obs);
-            match fast.as_mut() {
-                None => Ok(runs[0][0]
-                    .pi
-                    .predict(&x)?
-                    .iter()
-                    .map(|&v| f64::from(v))
-                    .collect()),
-                Some(f) => {
-                    let mut out = Vec::with_capacity(x.len() / d * a);
-                    for row in x.chunks_exact(d) {
-                        out.extend(f.predict(row)?.iter().map(|&v| f64::from(v)));
-                    }
-                    Ok(out)
-                }
-            }
+            Ok(out)
         },
         None,
     )?;
@@ -628,6 +668,7 @@ fn evaluate_with(
         expert_state_distance,
         members: infos,
         networks,
+        action_scale: scale,
     })
 }
 

@@ -19,8 +19,8 @@ pub mod transitions;
 
 pub use amend::{amend_run, FIXED_ON_RESUME};
 pub use eval::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_snapshots, Episodes, Evaluation,
-    EVAL_SEED_OFFSET,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_scaled, evaluate_snapshots, Episodes,
+    Evaluation, EVAL_SEED_OFFSET,
 };
 pub use labels::{label_report, LabelReport};
 pub use outside_policy::{evaluate_outside_policy, play_run_episode, OutsideScore};
@@ -77,6 +77,9 @@ pub enum TrainError {
     /// A file of the run holds something it should not.
     #[error("{0}")]
     Corrupt(String),
+    /// An argument is outside the values it can take.
+    #[error("{0}")]
+    Argument(String),
     /// The configuration is invalid.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),

@@ -57,6 +57,13 @@ pub struct Args {
     #[arg(long, value_name = "POLICY",
           conflicts_with_all = ["checkpoint", "labels", "ensemble", "snapshots", "precision"])]
     policy: Option<String>,
+    /// Multiply pi's actions by G before they are clipped to the action box: a diagnostic, not
+    /// the trained policy. Where pi's actions are smaller than the expert's (the action RMS
+    /// line), it tells whether their size is what holds the return back. Not with `--labels`,
+    /// `--policy`, `--ensemble` or `--snapshots`.
+    #[arg(long, value_name = "G", default_value_t = 1.0, value_parser = action_scale,
+          conflicts_with_all = ["labels", "policy", "ensemble", "snapshots"])]
+    action_scale: f64,
     /// With `--policy`: feed a zoo agent that expects longer observations the environment's
     /// observation zero-padded (the zoo's Ant agents: 27 -> 111).
     #[arg(long, requires = "policy")]
@@ -79,6 +86,14 @@ fn checkpoint_name(s: &str) -> Result<String, String> {
             "expected `best`, `last` or a snapshot `top/iter-NNNN` (a folder of the run's \
              checkpoints/top/), got `{s}`"
         ))
+    }
+}
+
+/// `--action-scale`'s value: a finite number above 0.
+fn action_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(g) if g.is_finite() && g > 0.0 => Ok(g),
+        _ => Err(format!("expected a finite number above 0, got `{s}`")),
     }
 }
 
@@ -155,7 +170,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let e = if let Some(k) = args.snapshots {
         cilo::algo::evaluate_snapshots(&args.dir, k, episodes, threads)?
     } else if args.ensemble.is_empty() {
-        cilo::algo::evaluate_at(&args.dir, &args.checkpoint, episodes, threads, precision)?
+        cilo::algo::evaluate_scaled(
+            &args.dir,
+            &args.checkpoint,
+            episodes,
+            threads,
+            precision,
+            args.action_scale,
+        )?
     } else {
         let members: Vec<&std::path::Path> = args.ensemble.iter().map(|p| p.as_path()).collect();
         cilo::algo::evaluate_ensemble(&args.dir, &members, &args.checkpoint, episodes, threads)?
@@ -167,6 +189,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{} checkpoint (after {} iterations), {} episodes from environment seed {}, {} weights:",
             e.checkpoint, e.iteration, e.episodes, e.first_seed, e.precision
         );
+        if e.action_scale != 1.0 {
+            println!(
+                "  pi's actions multiplied by {} before the clip to the action box (--action-scale): a diagnostic, not the policy as trained",
+                e.action_scale
+            );
+        }
         if e.networks > e.members.len() + 1 {
             println!(
                 "  {} policy networks (`pi.members`): each run's networks act with the mean of their actions, each clipped to the action box, and count as one policy",
