@@ -311,7 +311,7 @@ pub fn evaluate_at(
 /// [`evaluate_at`] with pi's actions multiplied by `scale` before they are clipped to the
 /// action box: a diagnostic, not the trained policy. Where pi's actions are a little smaller
 /// than the expert's, it tells whether their size is what holds the return back (a scale of
-/// 1.0 is [`evaluate_at`] itself). `scale` must be finite and above zero.
+/// 1.0 is [`evaluate_at`] itself). `scale` must pass [`check_action_scale`].
 pub fn evaluate_scaled(
     dir: &Path,
     which: &str,
@@ -320,12 +320,20 @@ pub fn evaluate_scaled(
     precision: Option<Precision>,
     scale: f64,
 ) -> Result<Evaluation, TrainError> {
-    if !(scale.is_finite() && scale > 0.0) {
-        return Err(TrainError::Argument(format!(
-            "the action scale must be a finite number above 0, not {scale}"
-        )));
-    }
+    let scale = check_action_scale(scale)?;
     evaluate_with(dir, which, &[], episodes.into(), threads, precision, scale)
+}
+
+/// `scale` if [`evaluate_scaled`] can take it (finite and above zero), else the error saying
+/// what is expected; `cilo eval --action-scale` checks its value with it.
+pub fn check_action_scale(scale: f64) -> Result<f64, TrainError> {
+    if scale.is_finite() && scale > 0.0 {
+        Ok(scale)
+    } else {
+        Err(TrainError::Argument(format!(
+            "the action scale must be a finite number above 0, not {scale}"
+        )))
+    }
 }
 
 /// [`evaluate`] of an ensemble: the policy that acts takes, at every state, the mean of the

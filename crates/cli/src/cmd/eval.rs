@@ -89,12 +89,12 @@ fn checkpoint_name(s: &str) -> Result<String, String> {
     }
 }
 
-/// `--action-scale`'s value: a finite number above 0.
+/// `--action-scale`'s value: a number that `cilo::algo::eval::check_action_scale` accepts.
 fn action_scale(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(g) if g.is_finite() && g > 0.0 => Ok(g),
-        _ => Err(format!("expected a finite number above 0, got `{s}`")),
-    }
+    let g: f64 = s
+        .parse()
+        .map_err(|_| format!("expected a number, got `{s}`"))?;
+    cilo::algo::eval::check_action_scale(g).map_err(|e| e.to_string())
 }
 
 /// `cilo eval DIR --policy SPEC`: another policy on the run's episodes.
