@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use cilo::algo::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_scaled, evaluate_snapshots, label_report,
-    Episodes, Trainer, EVAL_SEED_OFFSET,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_play, evaluate_scaled, evaluate_snapshots,
+    label_report, Episodes, Play, Trainer, EVAL_SEED_OFFSET,
 };
 use cilo::config::{Config, SigmaSource};
 use cilo::data::{collect_random, Dataset};
@@ -545,10 +545,41 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
     let together = evaluate(&dir, "best", 3, 1).unwrap();
     let ensemble = evaluate_ensemble(&first, &[&second], "best", 3, 1).unwrap();
     assert_eq!(together.returns, ensemble.returns);
-    assert_ne!(
-        together.returns,
-        evaluate(&first, "best", 3, 1).unwrap().returns
+    let alone = evaluate(&first, "best", 3, 1).unwrap();
+    assert_ne!(together.returns, alone.returns);
+    // One network of the two acting alone (`cilo eval --network K`) is the one-network run that
+    // holds it; the default play is the pair; a network the run does not have is refused,
+    // naming the setting, as is the low-latency predictor of the pair (below).
+    let network = |k: usize| Play {
+        network: Some(k),
+        ..Play::default()
+    };
+    let zero = evaluate_play(&dir, "best", 3, 1, network(0)).unwrap();
+    assert_eq!((&zero.returns, zero.network), (&alone.returns, Some(0)));
+    assert_eq!((zero.networks, &zero.action_rms), (1, &alone.action_rms));
+    let one = evaluate_play(&dir, "best", 3, 1, network(1)).unwrap();
+    let second_alone = evaluate(&second, "best", 3, 1).unwrap();
+    assert_eq!(one.returns, second_alone.returns);
+    let default = evaluate_play(&dir, "best", 3, 1, Play::default()).unwrap();
+    assert_eq!(
+        (&default.returns, default.network),
+        (&together.returns, None)
     );
+    let err = evaluate_play(&dir, "best", 3, 1, network(2))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("network 2") && err.contains("config.toml") && err.contains("pi.members"),
+        "{err}"
+    );
+    // One network alone runs in the low-latency predictor too, as a one-network run does.
+    let fast = Play {
+        precision: Some(Precision::F32),
+        ..network(1)
+    };
+    let fast_one = evaluate_play(&dir, "best", 3, 1, fast).unwrap();
+    let fast_second = evaluate_at(&second, "best", 3, 1, Some(Precision::F32)).unwrap();
+    assert_eq!(fast_one.returns, fast_second.returns);
     // The low-latency predictor runs one network, so it is refused, naming the setting; a
     // member's missing file is named.
     let err = evaluate_at(&dir, "best", 2, 1, Some(Precision::F16))

@@ -135,6 +135,9 @@ pub struct Evaluation {
     /// The factor pi's actions were multiplied by before the clip ([`evaluate_scaled`]): 1.0
     /// for the policy as trained.
     pub action_scale: f64,
+    /// The one network (0-based) of a run of several (`pi.members`) that acted alone
+    /// ([`Play::network`]); `None` for the policy as trained.
+    pub network: Option<usize>,
 }
 
 /// One other run of an ensemble that [`evaluate_ensemble`] evaluated.
@@ -305,7 +308,51 @@ pub fn evaluate_at(
     threads: usize,
     precision: Option<Precision>,
 ) -> Result<Evaluation, TrainError> {
-    evaluate_with(dir, which, &[], episodes.into(), threads, precision, 1.0)
+    let play = Play {
+        precision,
+        ..Play::default()
+    };
+    evaluate_with(dir, which, &[], episodes.into(), threads, play)
+}
+
+/// How the run's own pi plays in [`evaluate_play`]: as trained (the default), or one of the
+/// variants `cilo eval` offers as diagnostics, which can be combined.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Play {
+    /// pi run by the low-latency single-state predictor with its weights stored in this
+    /// precision ([`evaluate_at`]); `None`: the network as trained, in f32.
+    pub precision: Option<Precision>,
+    /// pi's actions multiplied by this before they are clipped to the action box
+    /// ([`evaluate_scaled`]); 1.0 as trained. It must pass [`check_action_scale`].
+    pub action_scale: f64,
+    /// Of a run of several policy networks (`pi.members`), the one (0-based) that acts alone,
+    /// instead of the mean of their clipped actions: what each network contributes to the
+    /// ensemble. `None`: all of them, as trained.
+    pub network: Option<usize>,
+}
+
+impl Default for Play {
+    /// The policy as trained.
+    fn default() -> Self {
+        Play {
+            precision: None,
+            action_scale: 1.0,
+            network: None,
+        }
+    }
+}
+
+/// [`evaluate`] with the run's pi played as `play` says (the default: as trained, which is
+/// [`evaluate`] itself).
+pub fn evaluate_play(
+    dir: &Path,
+    which: &str,
+    episodes: impl Into<Episodes>,
+    threads: usize,
+    play: Play,
+) -> Result<Evaluation, TrainError> {
+    check_action_scale(play.action_scale)?;
+    evaluate_with(dir, which, &[], episodes.into(), threads, play)
 }
 
 /// [`evaluate_at`] with pi's actions multiplied by `scale` before they are clipped to the
@@ -320,8 +367,12 @@ pub fn evaluate_scaled(
     precision: Option<Precision>,
     scale: f64,
 ) -> Result<Evaluation, TrainError> {
-    let scale = check_action_scale(scale)?;
-    evaluate_with(dir, which, &[], episodes.into(), threads, precision, scale)
+    let play = Play {
+        precision,
+        action_scale: scale,
+        network: None,
+    };
+    evaluate_play(dir, which, episodes, threads, play)
 }
 
 /// `scale` if [`evaluate_scaled`] can take it (finite and above zero), else the error saying
@@ -351,7 +402,14 @@ pub fn evaluate_ensemble(
     threads: usize,
 ) -> Result<Evaluation, TrainError> {
     let members: Vec<(&Path, &str)> = members.iter().map(|&m| (m, which)).collect();
-    evaluate_with(dir, which, &members, episodes.into(), threads, None, 1.0)
+    evaluate_with(
+        dir,
+        which,
+        &members,
+        episodes.into(),
+        threads,
+        Play::default(),
+    )
 }
 
 /// [`evaluate`] of the snapshots of the run in `dir` (kept with `snapshots = K` in its settings)
@@ -374,8 +432,7 @@ pub fn evaluate_snapshots(
         &members,
         episodes.into(),
         threads,
-        None,
-        1.0,
+        Play::default(),
     )
 }
 
@@ -527,19 +584,19 @@ fn load_member(
     Ok((members, info))
 }
 
-/// [`evaluate_at`] of the `which` checkpoint of the run in `dir` together with `members` (run
-/// directory, checkpoint) as an ensemble (none: the policy alone, through the low-latency
-/// predictor in `precision` if given; with members, `precision` must be `None`).
+/// [`evaluate_play`] of the `which` checkpoint of the run in `dir` together with `members` (run
+/// directory, checkpoint) as an ensemble (none: the policy alone, played as `play` says; with
+/// members, `play` must be the default).
 fn evaluate_with(
     dir: &Path,
     which: &str,
     members: &[(&Path, &str)],
     episodes: Episodes,
     threads: usize,
-    precision: Option<Precision>,
-    scale: f64,
+    play: Play,
 ) -> Result<Evaluation, TrainError> {
-    debug_assert!(members.is_empty() || precision.is_none());
+    debug_assert!(members.is_empty() || play == Play::default());
+    let (precision, scale) = (play.precision, play.action_scale);
     let (cfg, expert, _, refs) = open_run(dir)?;
     let first_seed = episodes.first_for(cfg.seed);
     let episodes = episodes.count;
@@ -553,6 +610,18 @@ fn evaluate_with(
     // DIR's pi is the ensemble's first member (with its run's other policy networks, if
     // `pi.members` asked for several); alone, it is the whole of it.
     let (mut own, progress) = load_policies(&cfg, &ckpt, d, a)?;
+    if let Some(k) = play.network {
+        if k >= own.len() {
+            return Err(TrainError::Argument(format!(
+                "network {k} asked for, but {}'s `pi.members` is {}: its networks are numbered \
+                 0 to {}",
+                dir.join(files::CONFIG).display(),
+                cfg.pi.members,
+                own.len() - 1
+            )));
+        }
+        own = vec![own.swap_remove(k)];
+    }
     let norm = own[0].norm.clone();
     if precision.is_some() && own.len() > 1 {
         return Err(TrainError::Corrupt(format!(
@@ -677,6 +746,7 @@ fn evaluate_with(
         members: infos,
         networks,
         action_scale: scale,
+        network: play.network,
     })
 }
 

@@ -64,6 +64,13 @@ pub struct Args {
     #[arg(long, value_name = "G", default_value_t = 1.0, value_parser = action_scale,
           conflicts_with_all = ["labels", "policy", "ensemble", "snapshots"])]
     action_scale: f64,
+    /// Of a run whose pi is several networks acting as one (`pi.members`): network K alone
+    /// (0-based; `pi.safetensors` is 0, `pi.K.safetensors` is K), instead of the mean of their
+    /// actions. A diagnostic of what each network contributes, not the policy as trained. Not
+    /// with `--labels`, `--policy`, `--ensemble` or `--snapshots`.
+    #[arg(long, value_name = "K",
+          conflicts_with_all = ["labels", "policy", "ensemble", "snapshots"])]
+    network: Option<usize>,
     /// With `--policy`: feed a zoo agent that expects longer observations the environment's
     /// observation zero-padded (the zoo's Ant agents: 27 -> 111).
     #[arg(long, requires = "policy")]
@@ -170,14 +177,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let e = if let Some(k) = args.snapshots {
         cilo::algo::evaluate_snapshots(&args.dir, k, episodes, threads)?
     } else if args.ensemble.is_empty() {
-        cilo::algo::evaluate_scaled(
-            &args.dir,
-            &args.checkpoint,
-            episodes,
-            threads,
+        let play = cilo::algo::Play {
             precision,
-            args.action_scale,
-        )?
+            action_scale: args.action_scale,
+            network: args.network,
+        };
+        cilo::algo::evaluate_play(&args.dir, &args.checkpoint, episodes, threads, play)?
     } else {
         let members: Vec<&std::path::Path> = args.ensemble.iter().map(|p| p.as_path()).collect();
         cilo::algo::evaluate_ensemble(&args.dir, &members, &args.checkpoint, episodes, threads)?
@@ -193,6 +198,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!(
                 "  pi's actions multiplied by {} before the clip to the action box (--action-scale): a diagnostic, not the policy as trained",
                 e.action_scale
+            );
+        }
+        if let Some(k) = e.network {
+            println!(
+                "  network {k} of the run's policy networks (`pi.members`) alone (--network), not the mean of their actions: a diagnostic, not the policy as trained"
             );
         }
         if e.networks > e.members.len() + 1 {
