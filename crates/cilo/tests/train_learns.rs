@@ -555,14 +555,18 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
         ..Play::default()
     };
     let zero = evaluate_play(&dir, "best", 3, 1, network(0)).unwrap();
-    assert_eq!((&zero.returns, zero.network), (&alone.returns, Some(0)));
+    assert_eq!(
+        (&zero.returns, zero.network_alone),
+        (&alone.returns, Some(0))
+    );
     assert_eq!((zero.networks, &zero.action_rms), (1, &alone.action_rms));
     let one = evaluate_play(&dir, "best", 3, 1, network(1)).unwrap();
     let second_alone = evaluate(&second, "best", 3, 1).unwrap();
+    assert_ne!(alone.returns, second_alone.returns);
     assert_eq!(one.returns, second_alone.returns);
     let default = evaluate_play(&dir, "best", 3, 1, Play::default()).unwrap();
     assert_eq!(
-        (&default.returns, default.network),
+        (&default.returns, default.network_alone),
         (&together.returns, None)
     );
     let err = evaluate_play(&dir, "best", 3, 1, network(2))
@@ -570,6 +574,14 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
         .to_string();
     assert!(
         err.contains("network 2") && err.contains("config.toml") && err.contains("pi.members"),
+        "{err}"
+    );
+    // A one-network run has no network to pick.
+    let err = evaluate_play(&first, "best", 3, 1, network(0))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("is 1") && err.contains("one network") && err.contains("config.toml"),
         "{err}"
     );
     // One network alone runs in the low-latency predictor too, as a one-network run does.
@@ -586,7 +598,7 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("config.toml") && err.contains("pi.members"),
+        err.contains("config.toml") && err.contains("pi.members") && err.contains("--network"),
         "{err}"
     );
     std::fs::remove_file(dir.join("checkpoints/best/pi.1.safetensors")).unwrap();

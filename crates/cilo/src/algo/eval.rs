@@ -128,16 +128,17 @@ pub struct Evaluation {
     /// The other runs whose policies acted with this one as an ensemble (the mean of their
     /// actions, [`evaluate_ensemble`]); empty for a policy alone.
     pub members: Vec<MemberInfo>,
-    /// How many policy networks acted: 1 for a run with one pi alone; a run of `pi.members`
-    /// counts each of its networks, as does each member run of an ensemble (where a run
-    /// weighs as one whatever its networks).
+    /// How many policy networks acted: 1 for a run with one pi alone, or one network of
+    /// several alone ([`Play::network`]); a run of `pi.members` counts each of its networks,
+    /// as does each member run of an ensemble (where a run weighs as one whatever its
+    /// networks).
     pub networks: usize,
     /// The factor pi's actions were multiplied by before the clip ([`evaluate_scaled`]): 1.0
     /// for the policy as trained.
     pub action_scale: f64,
     /// The one network (0-based) of a run of several (`pi.members`) that acted alone
     /// ([`Play::network`]); `None` for the policy as trained.
-    pub network: Option<usize>,
+    pub network_alone: Option<usize>,
 }
 
 /// One other run of an ensemble that [`evaluate_ensemble`] evaluated.
@@ -312,7 +313,7 @@ pub fn evaluate_at(
         precision,
         ..Play::default()
     };
-    evaluate_with(dir, which, &[], episodes.into(), threads, play)
+    evaluate_play(dir, which, episodes, threads, play)
 }
 
 /// How the run's own pi plays in [`evaluate_play`]: as trained (the default), or one of the
@@ -343,7 +344,9 @@ impl Default for Play {
 }
 
 /// [`evaluate`] with the run's pi played as `play` says (the default: as trained, which is
-/// [`evaluate`] itself).
+/// [`evaluate`] itself). Besides [`evaluate`]'s errors, it refuses an action scale that
+/// [`check_action_scale`] does not take, a network the run does not have (or any, where its
+/// pi is one network), and the low-latency predictor for several networks at once.
 pub fn evaluate_play(
     dir: &Path,
     which: &str,
@@ -370,7 +373,7 @@ pub fn evaluate_scaled(
     let play = Play {
         precision,
         action_scale: scale,
-        network: None,
+        ..Play::default()
     };
     evaluate_play(dir, which, episodes, threads, play)
 }
@@ -598,6 +601,9 @@ fn evaluate_with(
     debug_assert!(members.is_empty() || play == Play::default());
     let (precision, scale) = (play.precision, play.action_scale);
     let (cfg, expert, _, refs) = open_run(dir)?;
+    if let Some(k) = play.network {
+        check_network(k, cfg.pi.members, &dir.join(files::CONFIG))?;
+    }
     let first_seed = episodes.first_for(cfg.seed);
     let episodes = episodes.count;
     let ckpt = checkpoint_dir(dir, which)?;
@@ -611,22 +617,13 @@ fn evaluate_with(
     // `pi.members` asked for several); alone, it is the whole of it.
     let (mut own, progress) = load_policies(&cfg, &ckpt, d, a)?;
     if let Some(k) = play.network {
-        if k >= own.len() {
-            return Err(TrainError::Argument(format!(
-                "network {k} asked for, but {}'s `pi.members` is {}: its networks are numbered \
-                 0 to {}",
-                dir.join(files::CONFIG).display(),
-                cfg.pi.members,
-                own.len() - 1
-            )));
-        }
         own = vec![own.swap_remove(k)];
     }
     let norm = own[0].norm.clone();
     if precision.is_some() && own.len() > 1 {
-        return Err(TrainError::Corrupt(format!(
+        return Err(TrainError::Argument(format!(
             "{}: `pi.members` is {}: the low-latency predictor (--precision) runs one policy \
-             network, not several acting as one",
+             network, not several acting as one (one of them alone can: --network K)",
             dir.join(files::CONFIG).display(),
             cfg.pi.members
         )));
@@ -746,8 +743,30 @@ fn evaluate_with(
         members: infos,
         networks,
         action_scale: scale,
-        network: play.network,
+        network_alone: play.network,
     })
+}
+
+/// `Ok` if network `k` (0-based) can act alone in a run of `members` policy networks
+/// (`pi.members` in its settings file `config`), else the error that says why not.
+fn check_network(k: usize, members: usize, config: &Path) -> Result<(), TrainError> {
+    let members = members.max(1);
+    if members == 1 {
+        return Err(TrainError::Argument(format!(
+            "network {k} asked for, but {}'s `pi.members` is 1: the run's pi is one network, \
+             not several acting as one, so there is none to pick",
+            config.display()
+        )));
+    }
+    if k >= members {
+        return Err(TrainError::Argument(format!(
+            "network {k} asked for, but {}'s `pi.members` is {members}: its networks are \
+             numbered 0 to {}",
+            config.display(),
+            members - 1
+        )));
+    }
+    Ok(())
 }
 
 /// [`Evaluation::state_distance`] and [`Evaluation::expert_state_distance`].

@@ -200,7 +200,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 e.action_scale
             );
         }
-        if let Some(k) = e.network {
+        if let Some(k) = e.network_alone {
             println!(
                 "  network {k} of the run's policy networks (`pi.members`) alone (--network), not the mean of their actions: a diagnostic, not the policy as trained"
             );
