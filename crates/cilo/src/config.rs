@@ -1254,6 +1254,7 @@ mod tests {
                 overrides.extend([
                     "recovery.launch_steps=50".into(),
                     "recovery.launch_share=0.3".into(),
+                    "recovery.noise=0.05".into(),
                 ]);
             }
             let mut expected = Config::resolve("recovery", &task, None, &overrides).unwrap();
