@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use cilo::algo::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_play, evaluate_scaled, evaluate_snapshots,
-    label_report, Episodes, Play, Trainer, EVAL_SEED_OFFSET,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_play, evaluate_snapshots, label_report,
+    Episodes, Play, Trainer, EVAL_SEED_OFFSET,
 };
 use cilo::config::{Config, SigmaSource};
 use cilo::data::{collect_random, Dataset};
@@ -41,16 +41,20 @@ fn cilo_reaches_expert_level_on_the_demo_and_a_broken_variant_does_not() {
     // trained, to the last bit; another scale plays other actions (the demo's returns are 1000
     // either way, so the actions tell); no scale at or under zero.
     let dir = tmp.path().join("cilo");
-    let same = evaluate_scaled(&dir, "best", 20, 2, None, 1.0).unwrap();
+    let scaled = |g: f64| Play {
+        action_scale: g,
+        ..Play::default()
+    };
+    let same = evaluate_play(&dir, "best", 20, 2, scaled(1.0)).unwrap();
     assert_eq!(
         (&same.returns, &same.action_rms, same.action_scale),
         (&e.returns, &e.action_rms, 1.0)
     );
-    let half = evaluate_scaled(&dir, "best", 20, 2, None, 0.5).unwrap();
+    let half = evaluate_play(&dir, "best", 20, 2, scaled(0.5)).unwrap();
     assert_eq!(half.action_scale, 0.5);
     assert_ne!(half.action_rms, e.action_rms);
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        let err = evaluate_scaled(&dir, "best", 20, 2, None, bad).unwrap_err();
+        let err = evaluate_play(&dir, "best", 20, 2, scaled(bad)).unwrap_err();
         assert!(err.to_string().contains("action scale"), "{err}");
     }
     let mean = e.returns.iter().sum::<f64>() / 20.0;
@@ -569,17 +573,18 @@ fn several_policy_networks_act_as_one_ensemble_and_resume_exactly() {
         (&default.returns, default.network_alone),
         (&together.returns, None)
     );
-    let err = evaluate_play(&dir, "best", 3, 1, network(2))
-        .unwrap_err()
-        .to_string();
+    let refusal = |run: &Path, k: usize| {
+        evaluate_play(run, "best", 3, 1, network(k))
+            .unwrap_err()
+            .to_string()
+    };
+    let err = refusal(&dir, 2);
     assert!(
         err.contains("network 2") && err.contains("config.toml") && err.contains("pi.members"),
         "{err}"
     );
     // A one-network run has no network to pick.
-    let err = evaluate_play(&first, "best", 3, 1, network(0))
-        .unwrap_err()
-        .to_string();
+    let err = refusal(&first, 0);
     assert!(
         err.contains("is 1") && err.contains("one network") && err.contains("config.toml"),
         "{err}"

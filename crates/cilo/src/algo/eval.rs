@@ -133,8 +133,8 @@ pub struct Evaluation {
     /// as does each member run of an ensemble (where a run weighs as one whatever its
     /// networks).
     pub networks: usize,
-    /// The factor pi's actions were multiplied by before the clip ([`evaluate_scaled`]): 1.0
-    /// for the policy as trained.
+    /// The factor pi's actions were multiplied by before the clip ([`Play::action_scale`]):
+    /// 1.0 for the policy as trained.
     pub action_scale: f64,
     /// The one network (0-based) of a run of several (`pi.members`) that acted alone
     /// ([`Play::network`]); `None` for the policy as trained.
@@ -323,8 +323,10 @@ pub struct Play {
     /// pi run by the low-latency single-state predictor with its weights stored in this
     /// precision ([`evaluate_at`]); `None`: the network as trained, in f32.
     pub precision: Option<Precision>,
-    /// pi's actions multiplied by this before they are clipped to the action box
-    /// ([`evaluate_scaled`]); 1.0 as trained. It must pass [`check_action_scale`].
+    /// pi's actions multiplied by this before they are clipped to the action box: a
+    /// diagnostic, not the trained policy. Where pi's actions are a little smaller than the
+    /// expert's, it tells whether their size is what holds the return back. 1.0 as trained; it
+    /// must pass [`check_action_scale`].
     pub action_scale: f64,
     /// Of a run of several policy networks (`pi.members`), the one (0-based) that acts alone,
     /// instead of the mean of their clipped actions: what each network contributes to the
@@ -358,27 +360,7 @@ pub fn evaluate_play(
     evaluate_with(dir, which, &[], episodes.into(), threads, play)
 }
 
-/// [`evaluate_at`] with pi's actions multiplied by `scale` before they are clipped to the
-/// action box: a diagnostic, not the trained policy. Where pi's actions are a little smaller
-/// than the expert's, it tells whether their size is what holds the return back (a scale of
-/// 1.0 is [`evaluate_at`] itself). `scale` must pass [`check_action_scale`].
-pub fn evaluate_scaled(
-    dir: &Path,
-    which: &str,
-    episodes: impl Into<Episodes>,
-    threads: usize,
-    precision: Option<Precision>,
-    scale: f64,
-) -> Result<Evaluation, TrainError> {
-    let play = Play {
-        precision,
-        action_scale: scale,
-        ..Play::default()
-    };
-    evaluate_play(dir, which, episodes, threads, play)
-}
-
-/// `scale` if [`evaluate_scaled`] can take it (finite and above zero), else the error saying
+/// `scale` if [`evaluate_play`] can take it as [`Play::action_scale`] (finite and above zero), else the error saying
 /// what is expected; `cilo eval --action-scale` checks its value with it.
 pub fn check_action_scale(scale: f64) -> Result<f64, TrainError> {
     if scale.is_finite() && scale > 0.0 {

@@ -19,8 +19,8 @@ pub mod transitions;
 
 pub use amend::{amend_run, FIXED_ON_RESUME};
 pub use eval::{
-    evaluate, evaluate_at, evaluate_ensemble, evaluate_play, evaluate_scaled, evaluate_snapshots,
-    Episodes, Evaluation, Play, EVAL_SEED_OFFSET,
+    evaluate, evaluate_at, evaluate_ensemble, evaluate_play, evaluate_snapshots, Episodes,
+    Evaluation, Play, EVAL_SEED_OFFSET,
 };
 pub use labels::{label_report, LabelReport};
 pub use outside_policy::{evaluate_outside_policy, play_run_episode, OutsideScore};
