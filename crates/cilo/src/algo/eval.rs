@@ -360,8 +360,9 @@ pub fn evaluate_play(
     evaluate_with(dir, which, &[], episodes.into(), threads, play)
 }
 
-/// `scale` if [`evaluate_play`] can take it as [`Play::action_scale`] (finite and above zero), else the error saying
-/// what is expected; `cilo eval --action-scale` checks its value with it.
+/// `scale` if [`evaluate_play`] can take it as [`Play::action_scale`] (finite and above
+/// zero), else the error saying what is expected; `cilo eval --action-scale` checks its value
+/// with it.
 pub fn check_action_scale(scale: f64) -> Result<f64, TrainError> {
     if scale.is_finite() && scale > 0.0 {
         Ok(scale)
